@@ -1,0 +1,205 @@
+"""pytest harness shared by every test of the repo (unit, node and system tests).
+
+Isolation rules, enforced here so no test has to remember them:
+
+* DDS stays on loopback: the project's Fast DDS profile and
+  ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` are set before rclpy is imported anywhere.
+* Each test that touches ROS gets its own ``ROS_DOMAIN_ID``, reserved with a lock file so
+  concurrent test runs on the same machine never share one.
+* Every node and every process a test creates is destroyed / ended by PID at teardown.
+"""
+from __future__ import annotations
+
+import contextlib
+import fcntl
+import os
+import pathlib
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+REPO_ROOT = pathlib.Path(__file__).resolve().parent
+DDS_PROFILE = REPO_ROOT / "config" / "dds" / "fastdds_loopback.xml"
+
+# Before any rclpy import (test modules are imported after this conftest).
+os.environ["FASTDDS_DEFAULT_PROFILES_FILE"] = str(DDS_PROFILE)
+os.environ["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(DDS_PROFILE)
+os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+os.environ.pop("ROS_STATIC_PEERS", None)
+os.environ["RMW_IMPLEMENTATION"] = "rmw_fastrtps_cpp"
+os.environ["ROS_PYTHON_CHECK_FIELDS"] = "1"
+os.environ.setdefault("SWINGBOARD_ROOT", str(REPO_ROOT))
+
+# Domain ids tests may take; the run.sh default (42) is outside this range.
+_DOMAIN_RANGE = range(100, 230)
+_LOCK_DIR = pathlib.Path(os.environ.get("TMPDIR", "/tmp")) / "swingboard-ros-domains"
+
+
+@contextlib.contextmanager
+def reserve_domain_id():
+    """Reserve a ROS domain id no other swingboard test process holds; yields the id."""
+    _LOCK_DIR.mkdir(parents=True, exist_ok=True)
+    start = os.getpid() % len(_DOMAIN_RANGE)
+    for offset in range(len(_DOMAIN_RANGE)):
+        domain_id = _DOMAIN_RANGE[(start + offset) % len(_DOMAIN_RANGE)]
+        handle = open(_LOCK_DIR / f"{domain_id}.lock", "w")
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            handle.close()
+            continue
+        try:
+            yield domain_id
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)
+            handle.close()
+        return
+    raise RuntimeError("no free ROS domain id in %s" % _DOMAIN_RANGE)
+
+
+@pytest.fixture
+def ros_domain_id():
+    """A ROS domain id reserved for this test only."""
+    with reserve_domain_id() as domain_id:
+        yield domain_id
+
+
+@pytest.fixture
+def ros_env(ros_domain_id):
+    """Environment for node processes a test starts: loopback DDS on the test's domain."""
+    env = dict(os.environ)
+    env["ROS_DOMAIN_ID"] = str(ros_domain_id)
+    env["PYTHONUNBUFFERED"] = "1"
+    return env
+
+
+@pytest.fixture
+def ros_context(ros_domain_id):
+    """An initialised rclpy Context on the test's own domain; shut down at teardown."""
+    import rclpy
+    from rclpy.context import Context
+
+    context = Context()
+    rclpy.init(context=context, domain_id=ros_domain_id)
+    yield context
+    with contextlib.suppress(Exception):
+        rclpy.shutdown(context=context)
+
+
+class NodeFactory:
+    """Creates nodes and executors in one context and destroys all of them at teardown."""
+
+    def __init__(self, context):
+        self.context = context
+        self._nodes = []
+        self._executors = []
+
+    def node(self, name_or_class, *args, **kwargs):
+        """``node("name")`` makes a plain rclpy Node; ``node(SomeNodeClass, ...)`` builds that class."""
+        from rclpy.node import Node
+
+        kwargs.setdefault("context", self.context)
+        if isinstance(name_or_class, str):
+            created = Node(name_or_class, *args, **kwargs)
+        else:
+            created = name_or_class(*args, **kwargs)
+        self._nodes.append(created)
+        return created
+
+    def executor(self, *nodes):
+        """A SingleThreadedExecutor in this context with the given nodes added."""
+        from rclpy.executors import SingleThreadedExecutor
+
+        executor = SingleThreadedExecutor(context=self.context)
+        for node in nodes:
+            executor.add_node(node)
+        self._executors.append(executor)
+        return executor
+
+    def destroy_all(self):
+        for executor in self._executors:
+            with contextlib.suppress(Exception):
+                executor.shutdown(timeout_sec=1.0)
+        for node in reversed(self._nodes):
+            with contextlib.suppress(Exception):
+                node.destroy_node()
+        self._nodes.clear()
+        self._executors.clear()
+
+
+@pytest.fixture
+def ros_nodes(ros_context):
+    """Factory for nodes/executors on the test's context; everything is destroyed at teardown."""
+    factory = NodeFactory(ros_context)
+    yield factory
+    factory.destroy_all()
+
+
+def spin_until(executor, predicate, timeout_sec, step_sec=0.01):
+    """Spin ``executor`` until ``predicate()`` is true or ``timeout_sec`` passes; returns the predicate."""
+    deadline = time.monotonic() + timeout_sec
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        executor.spin_once(timeout_sec=step_sec)
+    return bool(predicate())
+
+
+@pytest.fixture
+def spin():
+    """``spin(executor, predicate, timeout_sec)``: see :func:`spin_until`."""
+    return spin_until
+
+
+class ProcessGroup:
+    """Starts processes for a test and ends exactly those, by PID, at teardown."""
+
+    def __init__(self, env, log_dir):
+        self.env = env
+        self.log_dir = log_dir
+        self._procs = []
+
+    def start(self, argv, name=None, env=None, **kwargs):
+        name = name or pathlib.Path(argv[0]).name
+        log = open(self.log_dir / f"{name}-{len(self._procs)}.log", "wb")
+        merged = dict(self.env)
+        merged.update(env or {})
+        proc = subprocess.Popen(argv, env=merged, stdout=log, stderr=subprocess.STDOUT,
+                                start_new_session=True, **kwargs)
+        proc.log_path = log.name
+        self._procs.append((proc, log))
+        return proc
+
+    def python(self, code_or_args, name="python", **kwargs):
+        """Start ``sys.executable`` with ``-c code`` (a string) or with an argument list."""
+        args = ["-c", code_or_args] if isinstance(code_or_args, str) else list(code_or_args)
+        return self.start([sys.executable, *args], name=name, **kwargs)
+
+    @staticmethod
+    def stop(proc, timeout_sec=5.0):
+        """SIGINT, then SIGTERM, then SIGKILL: only this PID."""
+        for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
+            if proc.poll() is not None:
+                return proc.returncode
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(proc.pid, sig)
+            with contextlib.suppress(subprocess.TimeoutExpired):
+                proc.wait(timeout=timeout_sec)
+        return proc.wait()
+
+    def stop_all(self):
+        for proc, log in reversed(self._procs):
+            self.stop(proc)
+            log.close()
+        self._procs.clear()
+
+
+@pytest.fixture
+def processes(ros_env, tmp_path):
+    """Start node processes on the test's domain; all are ended by PID at teardown."""
+    group = ProcessGroup(ros_env, tmp_path)
+    yield group
+    group.stop_all()

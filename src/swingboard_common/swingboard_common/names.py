@@ -1,0 +1,42 @@
+"""Topic, service and node names every swingboard node and tool uses (fixed; see docs/architecture.md).
+
+Topics and services live under ``/swingboard/``; per-node services are private (``~/...``) so
+they read ``/<node>/<service>`` on the graph, the way ros2_canopen names ``/driver/init``.
+"""
+
+NAMESPACE = "/swingboard"
+
+# Node names (= executable names).
+TRAJECTORY_GENERATOR = "trajectory_generator"
+CONTROLLER = "controller"
+SAFETY_MONITOR = "safety_monitor"
+DRIVER = "driver"
+RECORDER = "recorder"
+
+# Topics.
+SETPOINT = NAMESPACE + "/setpoint"                  # swingboard_msgs/TherapySetpoint, 1 kHz
+TORQUE_COMMAND = NAMESPACE + "/torque_command"      # swingboard_msgs/TorqueCommand, 1 kHz
+BOARD_STATE = NAMESPACE + "/board_state"            # swingboard_msgs/BoardState, 1 kHz
+JOINT_STATES = NAMESPACE + "/joint_states"          # sensor_msgs/JointState (crank joint)
+CONTROLLER_STATE = NAMESPACE + "/controller_state"  # swingboard_msgs/ControllerState, 1 kHz
+LOAD_ESTIMATE = NAMESPACE + "/load_estimate"        # swingboard_msgs/LoadEstimate
+SAFETY_STATUS = NAMESPACE + "/safety_status"        # swingboard_msgs/SafetyStatus, 100 Hz
+SESSION_STATUS = NAMESPACE + "/session_status"      # swingboard_msgs/SessionStatus, 10 Hz
+HAND_SWITCH = NAMESPACE + "/hand_switch"            # std_msgs/Bool, true = patient pressed STOP
+EVENTS = NAMESPACE + "/events"                      # std_msgs/String, human-readable events
+DIAGNOSTICS = "/diagnostics"                        # diagnostic_msgs/DiagnosticArray
+
+# Services (global, under /swingboard).
+SESSION_START = NAMESPACE + "/session/start"        # swingboard_msgs/srv/Command
+SESSION_PAUSE = NAMESPACE + "/session/pause"
+SESSION_RESUME = NAMESPACE + "/session/resume"
+SESSION_STOP = NAMESPACE + "/session/stop"
+LOAD_REVERSAL = NAMESPACE + "/session/load_reversal"  # controller -> generator, with the reason
+EMERGENCY_STOP = NAMESPACE + "/safety/emergency_stop"  # therapist's stop, Category 1
+SAFETY_RESET = NAMESPACE + "/safety/reset"          # refused while a cause is present
+
+# Driver services (private to the driver node: /driver/init, ...), std_srvs/Trigger.
+DRIVER_INIT = "~/init"
+DRIVER_ENABLE = "~/enable"
+DRIVER_HALT = "~/halt"
+DRIVER_RECOVER = "~/recover"

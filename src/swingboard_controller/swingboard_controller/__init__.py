@@ -1,0 +1,1 @@
+"""Therapy trajectory generator, model-based controller and safety monitor nodes of the swingboard bed."""

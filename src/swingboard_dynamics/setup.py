@@ -1,0 +1,25 @@
+from setuptools import find_packages, setup
+
+package_name = 'swingboard_dynamics'
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='swingboard developers',
+    maintainer_email='dev@swingboard.invalid',
+    description='Linkage physics of the swingboard exercise bed: kinematics, dynamics, forces, stresses, simulation, optimisation.',
+    license='Apache-2.0',
+    extras_require={'test': ['pytest']},
+    entry_points={
+        'console_scripts': [
+            'swingboard-analyze = swingboard_dynamics.cli:main',
+        ],
+    },
+)

@@ -1,0 +1,1 @@
+"""Linkage physics of the swingboard exercise bed: kinematics, dynamics, forces, stresses, simulation, optimisation."""
