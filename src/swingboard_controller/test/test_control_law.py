@@ -183,14 +183,14 @@ def test_gain_change_is_bumpless():
 def test_mode_change_is_bumpless():
     law = make_law(transition_time=0.05)
     reference = Reference(0.0, 0.0, 0.0)
-    law.update(reference, state(0.0), now=0.0)
-    t = 0.1
-    before = law.update(reference, state(t), now=t).torque
+    t = 0.0
+    for _ in range(100):                                        # past the enable blend
+        before = law.update(reference, state(t), now=t).torque
+        t += DT
     assert before == pytest.approx(3.0)                         # feed-forward only, no error
     law.set_mode("pid_only")
-    t += DT
     after = law.update(reference, state(t), now=t)
-    assert abs(after.torque - before) < 0.1
+    assert abs(after.torque - before) < 0.1                     # 3 N*m over 50 ms: 0.06 per ms
     for _ in range(60):
         t += DT
         after = law.update(reference, state(t), now=t)
