@@ -25,6 +25,8 @@ SESSION_STATUS = NAMESPACE + "/session_status"      # swingboard_msgs/SessionSta
 HAND_SWITCH = NAMESPACE + "/hand_switch"            # std_msgs/Bool, true = patient pressed STOP
 EVENTS = NAMESPACE + "/events"                      # std_msgs/String, human-readable events
 DIAGNOSTICS = "/diagnostics"                        # diagnostic_msgs/DiagnosticArray
+PARAMETER_EVENTS = "/parameter_events"              # rcl_interfaces/ParameterEvent (every node)
+ROSOUT = "/rosout"                                  # rcl_interfaces/Log (every node)
 
 # Services (global, under /swingboard).
 SESSION_START = NAMESPACE + "/session/start"        # swingboard_msgs/srv/Command

@@ -1,0 +1,186 @@
+"""Reading a recorded bag (directory or single .mcap) with mcap's sequential reader, no rclpy.
+
+The sequential reader is used on purpose: it needs no summary section, so a file cut off by a
+crash is read up to its last complete record, and damage (truncation, bad CRC, garbage) ends the
+reading of that file with a problem noted instead of losing the whole bag. Every problem found is
+kept in :attr:`Bag.problems` for the tools to print.
+"""
+from __future__ import annotations
+
+import dataclasses
+import pathlib
+import re
+import struct
+import zlib
+from typing import Any, Iterator
+
+from mcap.exceptions import McapError
+from mcap.records import Channel, Footer, Header, Message, Metadata, Schema
+from mcap.stream_reader import StreamReader
+from mcap_ros2.decoder import DecoderFactory
+
+from .rosbag2_format import METADATA_FILE, MetadataError, read_metadata_file
+
+_READ_ERRORS = (McapError, EOFError, struct.error, ValueError, zlib.error, OSError, MemoryError,
+                UnicodeDecodeError, KeyError, IndexError)
+
+
+class BagReadError(RuntimeError):
+    """Nothing usable could be read from the bag; the message says why."""
+
+
+@dataclasses.dataclass(frozen=True)
+class RawMessage:
+    """One recorded message: topic, ROS type, times (ns since the epoch), CDR bytes."""
+
+    topic: str
+    type_name: str
+    log_time: int
+    publish_time: int
+    data: bytes
+    schema: Schema
+    channel: Channel
+
+
+def _file_index(path: pathlib.Path) -> tuple[int, str]:
+    match = re.search(r"_(\d+)\.mcap$", path.name)
+    return (int(match.group(1)) if match else -1, path.name)
+
+
+class Bag:
+    """A recorded bag: its files, rosbag2 metadata (if any) and what was found wrong with it.
+
+    Parameters
+    ----------
+    path : path
+        A bag directory (with metadata.yaml and .mcap files) or one .mcap file.
+
+    Raises
+    ------
+    BagReadError
+        The path holds no MCAP file at all.
+    """
+
+    def __init__(self, path):
+        self.path = pathlib.Path(path)
+        self.problems: list[str] = []
+        self.metadata: dict[str, Any] | None = None
+        self.records: dict[str, dict[str, str]] = {}   # MCAP Metadata records by name
+        self.complete_files: list[pathlib.Path] = []
+        self.files = self._find_files()
+
+    def _find_files(self) -> list[pathlib.Path]:
+        if not self.path.exists():
+            raise BagReadError(f"{self.path}: no such file or directory")
+        if self.path.is_file():
+            return [self.path]
+        try:
+            self.metadata = read_metadata_file(self.path)
+        except MetadataError as error:
+            self.problems.append(f"{error}; reading the .mcap files found in the directory")
+        found = sorted(self.path.glob("*.mcap"), key=_file_index)
+        if self.metadata is not None:
+            listed = [self.path / p for p in self.metadata.get("relative_file_paths") or []]
+            missing = [p.name for p in listed if not p.is_file()]
+            if missing:
+                self.problems.append(f"{METADATA_FILE} lists missing files: {', '.join(missing)}")
+            found = [p for p in listed if p.is_file()] + [p for p in found if p not in listed]
+        if not found:
+            raise BagReadError(f"{self.path}: no .mcap file in the bag directory")
+        return found
+
+    def messages(self, topics=None) -> Iterator[RawMessage]:
+        """Every readable message in file order (= arrival order), optionally only ``topics``.
+
+        Raises BagReadError when no file of the bag is a readable ROS 2 MCAP file.
+        """
+        wanted = None if topics is None else set(topics)
+        usable = 0
+        for path in self.files:
+            try:
+                for message in self._read_file(path, wanted):
+                    yield message
+                usable += 1
+            except BagReadError as error:
+                self.problems.append(str(error))
+        if usable == 0:
+            raise BagReadError("; ".join(self.problems[-len(self.files):]) or f"{self.path}: unreadable")
+
+    def _read_file(self, path: pathlib.Path, wanted) -> Iterator[RawMessage]:
+        schemas: dict[int, Schema] = {}
+        channels: dict[int, Channel] = {}
+        count, complete = 0, False
+        try:
+            stream = open(path, "rb")
+        except OSError as error:
+            raise BagReadError(f"{path.name}: cannot open ({error.strerror})") from None
+        with stream:
+            records = StreamReader(stream, validate_crcs=True, record_size_limit=1 << 30).records
+            try:
+                first = next(records)
+            except _READ_ERRORS as error:
+                raise BagReadError(f"{path.name}: not an MCAP file ({_describe(error)})") from None
+            if not isinstance(first, Header):
+                raise BagReadError(f"{path.name}: no MCAP header record")
+            if first.profile != "ros2":
+                raise BagReadError(f"{path.name}: MCAP profile {first.profile!r}, expected 'ros2' "
+                                   "(not a ROS 2 bag)")
+            try:
+                for record in records:
+                    if isinstance(record, Message):
+                        channel = channels.get(record.channel_id)
+                        if channel is None:
+                            continue
+                        count += 1
+                        if wanted is None or channel.topic in wanted:
+                            schema = schemas.get(channel.schema_id)
+                            yield RawMessage(channel.topic, schema.name if schema else "",
+                                             record.log_time, record.publish_time, record.data,
+                                             schema, channel)
+                    elif isinstance(record, Schema):
+                        schemas[record.id] = record
+                    elif isinstance(record, Channel):
+                        channels[record.id] = record
+                    elif isinstance(record, Metadata):
+                        self.records.setdefault(record.name, dict(record.metadata))
+                    elif isinstance(record, Footer):
+                        complete = True
+            except _READ_ERRORS as error:
+                position = stream.tell() if not stream.closed else "?"
+                self.problems.append(
+                    f"{path.name}: damaged or cut off near byte {position} ({_describe(error)}); "
+                    f"kept the {count} messages before it")
+                return
+        if complete:
+            self.complete_files.append(path)
+        else:
+            self.problems.append(f"{path.name}: ends without summary and footer (recording was cut "
+                                 f"off); kept the {count} messages of its complete chunks")
+
+    def decoded(self, topics=None) -> Iterator[tuple[RawMessage, Any]]:
+        """``(raw, decoded)`` for every readable message; undecodable ones become problems."""
+        decoders: dict[tuple, Any] = {}   # by schema content: ids differ between split files
+        failures: dict[str, int] = {}
+        for raw in self.messages(topics):
+            try:
+                key = (raw.channel.message_encoding, raw.type_name,
+                       raw.schema.encoding if raw.schema else "", raw.schema.data if raw.schema else b"")
+                decoder = decoders.get(key)
+                if decoder is None:
+                    decoder = DecoderFactory().decoder_for(raw.channel.message_encoding, raw.schema)
+                    if decoder is None:
+                        raise McapError(f"no ROS 2 CDR decoder for {raw.type_name or 'no schema'}")
+                    decoders[key] = decoder
+                yield raw, decoder(raw.data)
+            except _READ_ERRORS + (TypeError, AttributeError) as error:
+                if raw.topic not in failures:
+                    self.problems.append(f"{raw.topic}: cannot decode ({_describe(error)})")
+                failures[raw.topic] = failures.get(raw.topic, 0) + 1
+        for topic, n in failures.items():
+            if n > 1:
+                self.problems.append(f"{topic}: {n} messages could not be decoded")
+
+
+def _describe(error: BaseException) -> str:
+    text = str(error).strip()
+    return f"{error.__class__.__name__}: {text}" if text else error.__class__.__name__
