@@ -7,6 +7,7 @@ set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 VENV="${SWINGBOARD_VENV:-$ROOT/.venv}"
 STAMPS="$VENV/.swingboard"
+BUILD="$STAMPS/build"   # build trees belong to the venv they install into
 cd "$ROOT"
 
 # One setup at a time (tests, run.sh and developers may start it together).
@@ -83,14 +84,14 @@ export AMENT_PREFIX_PATH="$VENV" CMAKE_PREFIX_PATH="$VENV"
 # 5. swingboard_msgs into the venv prefix.
 msgs_hash="$(tree_hash src/swingboard_msgs)"
 if ! stamp_ok msgs "$msgs_hash" || [ ! -d "$VENV/share/swingboard_msgs" ]; then
-  say "building swingboard_msgs"; mkdir -p build
-  cmake -S src/swingboard_msgs -B build/swingboard_msgs -G Ninja \
+  say "building swingboard_msgs"; mkdir -p "$BUILD"
+  cmake -S src/swingboard_msgs -B "$BUILD/swingboard_msgs" -G Ninja \
     -DCMAKE_INSTALL_PREFIX="$VENV" -DPython3_EXECUTABLE="$VPY" -DBUILD_TESTING=OFF \
-    -DCMAKE_BUILD_TYPE=Release >build/swingboard_msgs.log 2>&1 \
-    || { mkdir -p build; cat build/swingboard_msgs.log >&2; die "configuring swingboard_msgs failed (log above)"; }
-  cmake --build build/swingboard_msgs >>build/swingboard_msgs.log 2>&1 \
-    || { tail -40 build/swingboard_msgs.log >&2; die "building swingboard_msgs failed (log: build/swingboard_msgs.log)"; }
-  cmake --install build/swingboard_msgs >>build/swingboard_msgs.log 2>&1 || die "installing swingboard_msgs failed"
+    -DCMAKE_BUILD_TYPE=Release >"$BUILD/swingboard_msgs.log" 2>&1 \
+    || { cat "$BUILD/swingboard_msgs.log" >&2; die "configuring swingboard_msgs failed (log above)"; }
+  cmake --build "$BUILD/swingboard_msgs" >>"$BUILD/swingboard_msgs.log" 2>&1 \
+    || { tail -40 "$BUILD/swingboard_msgs.log" >&2; die "building swingboard_msgs failed (log: $BUILD/swingboard_msgs.log)"; }
+  cmake --install "$BUILD/swingboard_msgs" >>"$BUILD/swingboard_msgs.log" 2>&1 || die "installing swingboard_msgs failed"
   "$VPY" -c 'import swingboard_msgs.msg' || die "swingboard_msgs built but does not import"
   stamp_set msgs "$msgs_hash"
 fi
