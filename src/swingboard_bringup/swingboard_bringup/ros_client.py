@@ -14,6 +14,7 @@ import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 
 
 class ServiceError(RuntimeError):
@@ -27,11 +28,15 @@ class RosClient(contextlib.AbstractContextManager):
     ----------
     name : str
         Base of the node name (the PID is appended so concurrent tools never clash).
+    own_signals : bool
+        True when the caller handles SIGINT/SIGTERM itself (an ordered shutdown): rclpy then
+        installs no handler that would shut the context down under it.
     """
 
-    def __init__(self, name: str = "swingboard_cli"):
+    def __init__(self, name: str = "swingboard_cli", own_signals: bool = False):
         self.context = Context()
-        rclpy.init(context=self.context)
+        rclpy.init(context=self.context,
+                   signal_handler_options=SignalHandlerOptions.NO if own_signals else None)
         self.node = Node(f"{name}_{os.getpid()}", context=self.context,
                          start_parameter_services=False)
         self.executor = SingleThreadedExecutor(context=self.context)

@@ -1,0 +1,289 @@
+"""``swingboard-session``: the whole bed from one command (what ``scripts/run.sh`` runs).
+
+Starts every node as its own process with its params YAML from ``config/`` (recorder first, so
+nothing is missed; then safety monitor, driver, controller, trajectory generator), waits until
+each is ready, configures and activates the driver, waits for the safety monitor's OK, runs the
+therapy session for the requested cycles with a live progress line, then shuts down in order:
+session stop (return to rest), driver deactivate (controlled stop, disable), nodes ended by PID,
+recorder last so its bag closes with everything in it. Ctrl-C at any point does the same ordered
+shutdown. Finally the session report is written beside the bag and its summary printed.
+"""
+from __future__ import annotations
+
+import argparse
+import datetime
+import math
+import os
+import pathlib
+import signal
+import subprocess
+import sys
+import time
+
+from lifecycle_msgs.msg import Transition
+from lifecycle_msgs.srv import ChangeState
+from swingboard_common import names
+from swingboard_common.qos import CONTROL, LATCHED, STATUS
+from swingboard_msgs.msg import ControllerState, SafetyStatus, SessionStatus
+from swingboard_msgs.srv import Command
+
+from .cli import format_status
+from .processes import ProcessSet
+from .ros_client import RosClient, ServiceError
+
+START_ORDER = [names.RECORDER, names.SAFETY_MONITOR, names.DRIVER, names.CONTROLLER,
+               names.TRAJECTORY_GENERATOR]
+STOP_ORDER = [names.TRAJECTORY_GENERATOR, names.CONTROLLER, names.DRIVER, names.SAFETY_MONITOR,
+              names.RECORDER]
+
+
+class BringupError(RuntimeError):
+    """The bed could not be brought up or the session could not run; one-line reason."""
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="swingboard-session", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--profile", choices=["head", "arm"], default="head")
+    parser.add_argument("--cycles", type=int, default=2, help="therapy cycles (default 2)")
+    parser.add_argument("--backend", choices=["sim_can", "plant", "socketcan"], default="sim_can",
+                        help="driver backend (default sim_can: emulated CiA 402 drive)")
+    parser.add_argument("--hardware", action="store_true", help="the real bed: --backend socketcan")
+    parser.add_argument("--params-file", action="append", default=[], metavar="YAML",
+                        help="extra params file for every node (e.g. a therapist preset)")
+    parser.add_argument("--set", action="append", default=[], metavar="NODE:NAME:=VALUE",
+                        help="parameter override, e.g. trajectory_generator:board_speed_deg_s:=4.0")
+    parser.add_argument("--config-dir", type=pathlib.Path, help="params YAMLs (default: <repo>/config)")
+    parser.add_argument("--runs-dir", type=pathlib.Path, help="where run directories go (default <repo>/runs)")
+    parser.add_argument("--timeout", type=float, default=0.0,
+                        help="abort the session after S seconds (default: estimated length x 3 + 60 s)")
+    parser.add_argument("--no-report", action="store_true", help="skip the session report")
+    return parser
+
+
+def _repo_root() -> pathlib.Path:
+    return pathlib.Path(os.environ.get("SWINGBOARD_ROOT", os.getcwd()))
+
+
+def _overrides(entries: list[str]) -> dict[str, list[str]]:
+    """``NODE:NAME:=VALUE`` entries -> ``{node: ["NAME:=VALUE", ...]}``."""
+    result: dict[str, list[str]] = {}
+    for entry in entries:
+        node, sep, assignment = entry.partition(":")
+        if not sep or ":=" not in assignment or node not in START_ORDER:
+            raise BringupError(f"--set {entry!r}: expected NODE:NAME:=VALUE with NODE one of {', '.join(START_ORDER)}")
+        result.setdefault(node, []).append(assignment)
+    return result
+
+
+def node_argv(node: str, config_dir: pathlib.Path, extra_files: list[str], params: list[str]) -> list[str]:
+    """Command line of one node: its executable, its params YAML, extra files, ``-p`` overrides."""
+    executable = pathlib.Path(sys.prefix) / "bin" / node
+    argv = [str(executable), "--ros-args", "--params-file", str(config_dir / f"{node}.yaml")]
+    for extra in extra_files:
+        argv += ["--params-file", extra]
+    for assignment in params:
+        argv += ["-p", assignment]
+    return argv
+
+
+class Session:
+    """One bring-up: processes, a ROS client watching them, the ordered shutdown."""
+
+    def __init__(self, args, run_dir: pathlib.Path):
+        self.args = args
+        self.run_dir = run_dir
+        self.processes = ProcessSet(dict(os.environ), run_dir / "logs")
+        self.client: RosClient | None = None
+        self.latest: dict = {}
+        self.tracking_errors: list[float] = []
+        self.interrupted = False
+
+    # --- bring-up -------------------------------------------------------------------------
+    def start_nodes(self, config_dir: pathlib.Path) -> None:
+        overrides = _overrides(self.args.set)
+        backend = "socketcan" if self.args.hardware else self.args.backend
+        defaults = {
+            names.RECORDER: [f"output_dir:={self.run_dir}"],
+            names.DRIVER: [f"backend:={backend}"],
+            names.TRAJECTORY_GENERATOR: [f"profile:={self.args.profile}", f"cycles:={self.args.cycles}"],
+        }
+        for node in START_ORDER:
+            argv = node_argv(node, config_dir, self.args.params_file,
+                             defaults.get(node, []) + overrides.get(node, []))
+            self.processes.start(node, argv)
+
+    def _check_alive(self) -> None:
+        dead = self.processes.dead()
+        if dead:
+            node = dead[0]
+            raise BringupError(f"{node.name} exited with code {node.process.returncode}; "
+                               f"last lines of {node.log_path}:\n{node.log_tail()}")
+
+    def wait_ready(self, timeout_sec: float = 60.0) -> None:
+        """Every node on the graph and the services the bring-up calls available."""
+        needed_services = {names.SESSION_START, f"/{names.DRIVER}/change_state", names.SAFETY_RESET}
+        deadline = time.monotonic() + timeout_sec
+        while time.monotonic() < deadline and not self.interrupted:
+            self._check_alive()
+            nodes = {name for name, _ in self.client.node.get_node_names_and_namespaces()}
+            services = {name for name, _ in self.client.node.get_service_names_and_types()}
+            if set(START_ORDER) <= nodes and needed_services <= services:
+                return
+            self.client.spin_for(0.2)
+        missing = set(START_ORDER) - {name for name, _ in self.client.node.get_node_names_and_namespaces()}
+        raise BringupError(f"nodes not ready within {timeout_sec:g} s: {', '.join(sorted(missing)) or 'services'}")
+
+    def driver_transition(self, transition_id: int, label: str) -> None:
+        request = ChangeState.Request()
+        request.transition.id = transition_id
+        response = self.client.call(ChangeState, f"/{names.DRIVER}/change_state", request, timeout_sec=30.0)
+        if not response.success:
+            raise BringupError(f"driver refused to {label}; see {self.processes.get(names.DRIVER).log_path}")
+
+    def watch(self) -> None:
+        node = self.client.node
+        node.create_subscription(SessionStatus, names.SESSION_STATUS,
+                                 lambda m: self.latest.__setitem__("session", m), LATCHED)
+        node.create_subscription(SafetyStatus, names.SAFETY_STATUS,
+                                 lambda m: self.latest.__setitem__("safety", m), STATUS)
+        node.create_subscription(ControllerState, names.CONTROLLER_STATE, self._on_controller_state, CONTROL)
+
+    def _on_controller_state(self, message: ControllerState) -> None:
+        if not message.zero_torque_reason:
+            self.tracking_errors.append(message.board_angle_error)
+
+    def wait_safety_ok(self, timeout_sec: float = 30.0) -> None:
+        deadline = time.monotonic() + timeout_sec
+        reset_tried = False
+        while time.monotonic() < deadline and not self.interrupted:
+            self._check_alive()
+            safety = self.latest.get("safety")
+            if safety is not None and safety.level != SafetyStatus.LEVEL_STOP:
+                return
+            if safety is not None and safety.latched and not reset_tried:
+                reset_tried = True
+                self.command(names.SAFETY_RESET, "bring-up: start-up reset")
+            self.client.spin_for(0.2)
+        text = format_status(self.latest)
+        raise BringupError(f"safety monitor not OK within {timeout_sec:g} s ({text})")
+
+    def command(self, service: str, reason: str) -> str:
+        response = self.client.call(Command, service, Command.Request(reason=reason), timeout_sec=10.0)
+        if not response.success:
+            raise BringupError(f"{service} refused: {response.message}")
+        return response.message
+
+    # --- the session ----------------------------------------------------------------------
+    def run_session(self, timeout_sec: float) -> str:
+        """Start the session and follow it to its end; returns how it ended."""
+        self.command(names.SESSION_START, f"swingboard-session: {self.args.profile}, {self.args.cycles} cycles")
+        left_idle = False
+        deadline = time.monotonic() + timeout_sec
+        last_print = 0.0
+        while not self.interrupted:
+            self._check_alive()
+            self.client.spin_for(0.1)
+            session = self.latest.get("session")
+            if session is not None and session.state != SessionStatus.STATE_IDLE:
+                left_idle = True
+            if time.monotonic() - last_print >= 1.0:
+                last_print = time.monotonic()
+                self._progress()
+            if session is not None and session.state == SessionStatus.STATE_FAULTED:
+                return "faulted: " + format_status(self.latest)
+            if left_idle and session is not None and session.state == SessionStatus.STATE_IDLE:
+                return "completed"
+            if time.monotonic() > deadline:
+                return f"timed out after {timeout_sec:.0f} s"
+        return "interrupted (Ctrl-C)"
+
+    def _progress(self) -> None:
+        errors = self.tracking_errors[-2000:]
+        rms = math.degrees(math.sqrt(sum(e * e for e in errors) / len(errors))) if errors else float("nan")
+        line = f"{format_status(self.latest)} | tracking RMS {rms:.3f} deg"
+        print(("\r" + line + "\x1b[K") if sys.stdout.isatty() else line, end="" if sys.stdout.isatty() else "\n",
+              flush=True)
+
+    # --- shutdown -------------------------------------------------------------------------
+    def shutdown(self) -> dict:
+        """Ordered shutdown; every step tolerates a node that is already gone."""
+        if self.client is not None:
+            session = self.latest.get("session")
+            if session is not None and session.state not in (SessionStatus.STATE_IDLE, SessionStatus.STATE_FAULTED):
+                self._try(lambda: self.command(names.SESSION_STOP, "swingboard-session: shutdown"))
+                self._wait_idle(30.0)
+            self._try(lambda: self.driver_transition(Transition.TRANSITION_DEACTIVATE, "deactivate"))
+        return self.processes.stop_all(STOP_ORDER)
+
+    def _wait_idle(self, timeout_sec: float) -> None:
+        deadline = time.monotonic() + timeout_sec
+        while time.monotonic() < deadline:
+            session = self.latest.get("session")
+            if session is None or session.state in (SessionStatus.STATE_IDLE, SessionStatus.STATE_FAULTED):
+                return
+            self.client.spin_for(0.2)
+
+    @staticmethod
+    def _try(step) -> None:
+        try:
+            step()
+        except (BringupError, ServiceError) as error:
+            print(f"swingboard-session: shutdown: {error}", file=sys.stderr)
+
+
+def _estimated_length(args) -> float:
+    """Rough session length for the default timeout: a generous per-cycle allowance."""
+    return 90.0 * max(args.cycles, 1)
+
+
+def _report(run_dir: pathlib.Path) -> None:
+    report_dir = run_dir / "report"
+    result = subprocess.run([str(pathlib.Path(sys.prefix) / "bin" / "swingboard-report"), str(run_dir),
+                             "--out", str(report_dir)], capture_output=True, text=True, timeout=300)
+    print(result.stdout.rstrip())
+    if result.returncode != 0:
+        print(f"swingboard-session: report: {result.stderr.strip()}", file=sys.stderr)
+    else:
+        print(f"report: {report_dir}")
+
+
+def main(argv=None) -> int:
+    args = _parser().parse_args(argv)
+    root = _repo_root()
+    config_dir = args.config_dir or root / "config"
+    runs_dir = args.runs_dir or root / "runs"
+    session_id = datetime.datetime.now().strftime("%Y%m%d-%H%M%S") + f"-{args.profile}"
+    run_dir = runs_dir / session_id
+    run_dir.mkdir(parents=True, exist_ok=False)
+    session = Session(args, run_dir)
+    signal.signal(signal.SIGINT, lambda *_: setattr(session, "interrupted", True))
+    signal.signal(signal.SIGTERM, lambda *_: setattr(session, "interrupted", True))
+    outcome = "not started"
+    print(f"swingboard-session: run directory {run_dir} (ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID', '0')})")
+    try:
+        session.client = RosClient("swingboard_session", own_signals=True)
+        session.watch()
+        session.start_nodes(config_dir)
+        session.wait_ready()
+        session.driver_transition(Transition.TRANSITION_CONFIGURE, "configure")
+        session.driver_transition(Transition.TRANSITION_ACTIVATE, "activate")
+        session.wait_safety_ok()
+        outcome = session.run_session(args.timeout or _estimated_length(args) * 3 + 60.0)
+    except (BringupError, ServiceError) as error:
+        outcome = f"failed: {error}"
+    finally:
+        if sys.stdout.isatty():
+            print()
+        codes = session.shutdown()
+        if session.client is not None:
+            session.client.__exit__(None, None, None)
+    print(f"swingboard-session: session {outcome}")
+    print("node exit codes: " + ", ".join(f"{name}={code}" for name, code in codes.items()))
+    print(f"logs: {run_dir / 'logs'}")
+    if not args.no_report:
+        _report(run_dir)
+    return 0 if outcome == "completed" else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

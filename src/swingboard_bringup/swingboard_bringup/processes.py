@@ -1,0 +1,90 @@
+"""Node processes of one bring-up: started with a log each, ended in order, by PID only.
+
+No rclpy here: this is process bookkeeping. A process is asked to stop with SIGINT (rclpy nodes
+then shut down cleanly, the recorder closes its bag), then SIGTERM, then SIGKILL, each after a
+grace period; nothing but the PIDs this module started is ever signalled.
+"""
+from __future__ import annotations
+
+import contextlib
+import os
+import pathlib
+import signal
+import subprocess
+import time
+from dataclasses import dataclass, field
+
+
+@dataclass
+class NodeProcess:
+    """One started executable and where its output goes."""
+
+    name: str
+    argv: list[str]
+    log_path: pathlib.Path
+    process: subprocess.Popen | None = field(default=None, repr=False)
+
+    @property
+    def pid(self) -> int | None:
+        return self.process.pid if self.process else None
+
+    def running(self) -> bool:
+        return self.process is not None and self.process.poll() is None
+
+    def log_tail(self, lines: int = 15) -> str:
+        with contextlib.suppress(OSError):
+            return "\n".join(self.log_path.read_text(errors="replace").splitlines()[-lines:])
+        return ""
+
+
+class ProcessSet:
+    """The node processes of a run, in start order; :meth:`stop_all` ends them in reverse."""
+
+    def __init__(self, env: dict, log_dir: pathlib.Path):
+        self.env = env
+        self.log_dir = log_dir
+        self.log_dir.mkdir(parents=True, exist_ok=True)
+        self.nodes: list[NodeProcess] = []
+
+    def start(self, name: str, argv: list[str]) -> NodeProcess:
+        node = NodeProcess(name, argv, self.log_dir / f"{name}.log")
+        log = open(node.log_path, "ab")
+        try:
+            # Own session: a Ctrl-C in the terminal reaches only the bring-up, which then stops
+            # the nodes in order instead of all of them at once.
+            node.process = subprocess.Popen(argv, env=self.env, stdout=log, stderr=subprocess.STDOUT,
+                                            stdin=subprocess.DEVNULL, start_new_session=True)
+        finally:
+            log.close()
+        self.nodes.append(node)
+        return node
+
+    def get(self, name: str) -> NodeProcess:
+        return next(node for node in self.nodes if node.name == name)
+
+    def dead(self) -> list[NodeProcess]:
+        """Processes that have exited on their own."""
+        return [node for node in self.nodes if node.process is not None and not node.running()]
+
+    @staticmethod
+    def stop(node: NodeProcess, grace_sec: float = 5.0) -> int | None:
+        """End one process: SIGINT, SIGTERM, SIGKILL, each after ``grace_sec``; returns its exit code."""
+        process = node.process
+        if process is None:
+            return None
+        for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
+            if process.poll() is not None:
+                break
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(process.pid, sig)
+            deadline = time.monotonic() + grace_sec
+            while process.poll() is None and time.monotonic() < deadline:
+                time.sleep(0.05)
+        return process.wait()
+
+    def stop_all(self, order: list[str] | None = None, grace_sec: float = 5.0) -> dict[str, int | None]:
+        """Stop every process, ``order`` first (by name), then the rest in reverse start order."""
+        names = list(order or [])
+        names += [node.name for node in reversed(self.nodes) if node.name not in names]
+        return {name: self.stop(self.get(name), grace_sec) for name in names
+                if any(node.name == name for node in self.nodes)}
