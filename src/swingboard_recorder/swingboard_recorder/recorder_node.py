@@ -15,11 +15,11 @@ import importlib
 import json
 import pathlib
 import sys
+import threading
 import time
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.parameter import parameter_value_to_python
 from rclpy.parameter_client import AsyncParameterClient
@@ -59,6 +59,8 @@ SPECS = {spec.name: spec for spec in (
                   maximum=1 << 50, read_only=True),
     ParameterSpec("discovery_period", 0.5, "s between looks at the ROS graph for new topics",
                   minimum=0.05, maximum=60.0, read_only=True),
+    ParameterSpec("intake_period", 0.005, "s between takes of the queued messages (batched intake)",
+                  minimum=0.0005, maximum=0.5, read_only=True),
     ParameterSpec("parameter_nodes", [names.TRAJECTORY_GENERATOR, names.CONTROLLER,
                                       names.SAFETY_MONITOR, names.DRIVER],
                   "nodes whose parameters are stored in the bag when they appear", read_only=True),
@@ -105,8 +107,13 @@ class RecorderNode(Node):
         warning = free_space_warning(directory.parent, self.settings["min_free_space"])
         if warning:
             self.get_logger().warning(warning)
-        self.lost = 0
+        self.queue_overflows = 0
         self.received = 0
+        self._sources: tuple = ()
+        # Subscriptions live on a node no executor spins: the intake thread takes their messages.
+        self._intake = Node(f"{names.RECORDER}_intake", context=self.context,
+                            start_parameter_services=False, enable_rosout=False)
+        self._stop_intake = threading.Event()
         self._recorded: dict[str, object] = {}
         self._refused: set[str] = set()
         self._parameter_clients: dict[str, AsyncParameterClient] = {}
@@ -125,6 +132,8 @@ class RecorderNode(Node):
         self.create_timer(self.settings["discovery_period"], self.discover)
         self.create_timer(1.0, self._publish_diagnostics)
         self.get_logger().info(f"recording {', '.join(self.settings['topics'])} to {directory}")
+        self._intake_thread = threading.Thread(target=self._take_loop, name="recorder-intake", daemon=True)
+        self._intake_thread.start()
         self.discover()
 
     @property
@@ -162,20 +171,33 @@ class RecorderNode(Node):
         except (DefinitionError, ImportError, AttributeError, ValueError) as error:
             self._refuse(topic, f"type {type_name}: {error}")
             return
-        write, clock = self.writer.write, time.time_ns
-
-        def record(data: bytes, info: dict) -> None:
-            self.received += 1
-            write(topic, data, info.get("received_timestamp") or clock(),
-                  info.get("source_timestamp") or None)
-
-        events = SubscriptionEventCallbacks(message_lost=self._on_message_lost)
-        self._recorded[topic] = self.create_subscription(
-            msg_type, topic, record, subscription_qos(offers), raw=True, event_callbacks=events)
+        subscription = self._intake.create_subscription(
+            msg_type, topic, _never_called, subscription_qos(offers), raw=True)
+        self._recorded[topic] = subscription
+        self._sources = self._sources + ((topic, subscription),)
         self.get_logger().info(f"recording {topic} ({type_name})")
 
-    def _on_message_lost(self, info) -> None:
-        self.lost += int(getattr(info, "total_count_change", 1))
+    def _take_loop(self) -> None:
+        """Intake thread: every ``intake_period`` take all queued messages of every topic.
+
+        Taking in batches from the DDS queues (depth RECORDER.depth) costs a fraction of an
+        executor round per message; a batch that fills a whole queue means messages may have
+        been overwritten before they were taken, and is counted in ``queue_overflows``.
+        """
+        write, clock, period = self.writer.write, time.time_ns, self.settings["intake_period"]
+        depth = RECORDER.depth
+        while not self._stop_intake.wait(period):
+            for topic, subscription in self._sources:
+                handle, msg_type, taken_here = subscription.handle, subscription.msg_type, 0
+                with handle:
+                    while (taken := handle.take_message(msg_type, True)) is not None:
+                        data, info = taken
+                        write(topic, data, info.get("received_timestamp") or clock(),
+                              info.get("source_timestamp") or None)
+                        taken_here += 1
+                self.received += taken_here
+                if taken_here >= depth:
+                    self.queue_overflows += 1
 
     # -- session parameters ------------------------------------------------------------------
     def _snapshot_new_nodes(self) -> None:
@@ -213,27 +235,33 @@ class RecorderNode(Node):
         status = DiagnosticStatus(name=f"{names.RECORDER}: bag", hardware_id=str(self.directory))
         failed = self.writer.error is not None
         status.level = DiagnosticStatus.ERROR if failed else (
-            DiagnosticStatus.WARN if self.lost else DiagnosticStatus.OK)
+            DiagnosticStatus.WARN if self.queue_overflows else DiagnosticStatus.OK)
         status.message = (f"writer failed: {self.writer.error}" if failed else
                           f"{len(self._recorded)} topics, {self.writer.written} messages written")
         status.values = [KeyValue(key=k, value=str(v)) for k, v in (
             ("received", self.received), ("written", self.writer.written),
-            ("backlog", self.writer.backlog), ("lost", self.lost))]
+            ("backlog", self.writer.backlog), ("queue_overflows", self.queue_overflows))]
         array = DiagnosticArray(status=[status])
         array.header.stamp = self.get_clock().now().to_msg()
         self._diagnostics.publish(array)
 
     def destroy_node(self) -> None:
         """Stop receiving, then finish the bag (summary, metadata) before the node goes."""
-        for subscription in self._recorded.values():
-            self.destroy_subscription(subscription)
+        self._stop_intake.set()
+        self._intake_thread.join()
+        self._sources = ()
+        self._intake.destroy_node()
         self._recorded.clear()
         try:
             metadata = self.writer.close()
             self.get_logger().info(f"bag {self.directory}: {metadata['message_count']} messages, "
-                                   f"{self.lost} reported lost")
+                                   f"{self.queue_overflows} queue overflows")
         finally:
             super().destroy_node()
+
+
+def _never_called(_message) -> None:
+    """Callback of the intake subscriptions, which no executor runs."""
 
 
 def _hash_string(type_hash) -> str:
