@@ -1,0 +1,237 @@
+"""``safety_monitor`` node: a thin rclpy shell around :class:`~swingboard_controller.safety_monitor.SafetyMonitor`.
+
+Subscribes the board state, setpoint, torque command (each evaluated on arrival), the patient's
+hand switch and the session status; serves the emergency stop and the reset; publishes
+``SafetyStatus`` at ``publish_rate`` (the heartbeat) and at once whenever the level, stop category
+or latch changes, ``/diagnostics`` (one status per check) and ``/swingboard/events``.
+Parameters: docs/safety.md and config/safety_monitor.yaml.
+"""
+from __future__ import annotations
+
+import time
+import traceback
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.node import Node
+from std_msgs.msg import Bool, String
+
+from swingboard_common import names, qos
+from swingboard_common.entry import run_node
+from swingboard_common.parameters import ParameterSpec, declare_parameters
+from swingboard_controller.safety_checks import LEVEL_OK, LEVEL_STOP, LEVEL_WARN
+from swingboard_controller.safety_monitor import (LIMIT_DEFINITIONS, LIMITS_BY_NAME, BoardSample, SafetyLimits,
+                                                  SafetyMonitor, SetpointSample, TorqueSample,
+                                                  validate_hard_limits)
+from swingboard_msgs.msg import (BoardState, Fault, SafetyStatus, SessionStatus, TherapySetpoint,
+                                 TorqueCommand)
+from swingboard_msgs.srv import Command
+
+BASE_SPECS = (
+    ParameterSpec("publish_rate", 100.0, "Hz, rate of SafetyStatus (the heartbeat)", 10.0, 1000.0,
+                  read_only=True),
+    ParameterSpec("diagnostics_rate", 1.0, "Hz, rate of the /diagnostics array", 0.1, 10.0, read_only=True),
+    ParameterSpec("linkage_config", "", "path to the linkage design YAML; empty = swingboard_dynamics "
+                  "default_config()", read_only=True),
+    ParameterSpec("patient_mass", 4.5, "kg, patient load at the board, for the interaction torque model",
+                  0.0, 50.0, read_only=True),
+    ParameterSpec("patient_com_distance", 0.30, "m, patient load centre of mass from D along the rocker",
+                  0.0, 2.0, read_only=True),
+)
+_DIAGNOSTIC_LEVEL = {LEVEL_OK: DiagnosticStatus.OK, LEVEL_WARN: DiagnosticStatus.WARN,
+                     LEVEL_STOP: DiagnosticStatus.ERROR}
+
+
+def hard_limit_specs() -> list[ParameterSpec]:
+    """Read-only hard ceilings (config), one per settable limit."""
+    return [ParameterSpec(f"hard_{d.name}", d.hard, f"{d.unit}, hard ceiling of {d.name} (read-only; "
+                          "may lower, never raise, the shipped ceiling)", d.minimum, d.hard, read_only=True)
+            for d in LIMIT_DEFINITIONS]
+
+
+def limit_specs(hard_limits: dict[str, float]) -> list[ParameterSpec]:
+    """The settable limits, each ranged [minimum, its hard ceiling]."""
+    return [ParameterSpec(d.name, min(d.default, hard_limits[d.name]), f"{d.unit}, {d.description}; "
+                          "narrowing applies at once, widening is refused while a session runs",
+                          d.minimum, hard_limits[d.name]) for d in LIMIT_DEFINITIONS]
+
+
+def _seconds(stamp) -> float:
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
+def board_sample(message: BoardState) -> BoardSample:
+    position, velocity, acceleration = (message.board_point_position, message.board_point_velocity,
+                                        message.board_point_acceleration)
+    return BoardSample(
+        stamp=_seconds(message.header.stamp), crank_angle=message.crank_angle,
+        crank_velocity=message.crank_velocity, crank_acceleration=message.crank_acceleration,
+        measured_torque=message.measured_torque, commanded_torque=message.commanded_torque,
+        fault_flags=message.fault_flags, drive_state=message.drive_state, last_emcy_code=message.last_emcy_code,
+        other_fields={"rocker_angle": message.rocker_angle, "rocker_velocity": message.rocker_velocity,
+                      "board_angle": message.board_angle, "board_point_position.x": position.x,
+                      "board_point_position.y": position.y, "board_point_velocity.x": velocity.x,
+                      "board_point_velocity.y": velocity.y, "board_point_acceleration.x": acceleration.x,
+                      "board_point_acceleration.y": acceleration.y})
+
+
+def setpoint_sample(message: TherapySetpoint) -> SetpointSample:
+    return SetpointSample(stamp=_seconds(message.header.stamp), crank_angle=message.crank_angle,
+                          crank_velocity=message.crank_velocity, crank_acceleration=message.crank_acceleration,
+                          board_angle=message.board_angle, board_velocity=message.board_velocity)
+
+
+def torque_sample(message: TorqueCommand) -> TorqueSample:
+    return TorqueSample(stamp=_seconds(message.header.stamp), torque=message.torque,
+                        feedforward_torque=message.feedforward_torque, feedback_torque=message.feedback_torque)
+
+
+class SafetyMonitorNode(Node):
+    """The safety monitor on the graph (see the module docstring)."""
+
+    def __init__(self, context=None, clock=time.monotonic, **kwargs):
+        super().__init__(names.SAFETY_MONITOR, context=context, **kwargs)
+        self._now = clock
+        base = declare_parameters(self, BASE_SPECS)
+        hard = declare_parameters(self, hard_limit_specs())
+        hard_limits = validate_hard_limits({name[len("hard_"):]: value for name, value in hard.items()})
+        values = declare_parameters(self, limit_specs(hard_limits))
+        limits = SafetyLimits.defaults().replaced(values, hard_limits)
+        self.monitor = SafetyMonitor(limits, *self._model(base), hard_limits=hard_limits)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+
+        self._status_publisher = self.create_publisher(SafetyStatus, names.SAFETY_STATUS, qos.STATUS)
+        self._diagnostics_publisher = self.create_publisher(DiagnosticArray, names.DIAGNOSTICS, 10)
+        self._events_publisher = self.create_publisher(String, names.EVENTS, qos.STATUS)
+        self._sequence = 0
+        self._published = None  # (level, category, latched) last published
+
+        self.create_subscription(BoardState, names.BOARD_STATE, self._on_board_state, qos.CONTROL)
+        self.create_subscription(TherapySetpoint, names.SETPOINT, self._on_setpoint, qos.CONTROL)
+        self.create_subscription(TorqueCommand, names.TORQUE_COMMAND, self._on_torque_command, qos.CONTROL)
+        self.create_subscription(Bool, names.HAND_SWITCH, self._on_hand_switch, qos.STATUS)
+        self.create_subscription(SessionStatus, names.SESSION_STATUS, self._on_session_status, qos.LATCHED)
+        self.create_service(Command, names.EMERGENCY_STOP, self._on_emergency_stop)
+        self.create_service(Command, names.SAFETY_RESET, self._on_reset)
+        self.create_timer(1.0 / base["publish_rate"], self._on_status_timer)
+        self.create_timer(1.0 / base["diagnostics_rate"], self._on_diagnostics_timer)
+        self._guarded("start-up", lambda now: self.monitor.evaluate(now))
+        self._publish_status()
+
+    @staticmethod
+    def _model(base):
+        from swingboard_dynamics import Linkage, LinkageDynamics, PatientLoad, default_config, load_config
+
+        config = load_config(base["linkage_config"]) if base["linkage_config"] else default_config()
+        load = PatientLoad(mass=base["patient_mass"], distance=base["patient_com_distance"])
+        return Linkage(config), LinkageDynamics(config, load=load)
+
+    # ------------------------------------------------------------- callbacks
+    def _on_board_state(self, message: BoardState) -> None:
+        self._guarded("board state", lambda now: self.monitor.board_state(board_sample(message), now))
+
+    def _on_setpoint(self, message: TherapySetpoint) -> None:
+        self._guarded("setpoint", lambda now: self.monitor.setpoint(setpoint_sample(message), now))
+
+    def _on_torque_command(self, message: TorqueCommand) -> None:
+        self._guarded("torque command", lambda now: self.monitor.torque_command(torque_sample(message), now))
+
+    def _on_hand_switch(self, message: Bool) -> None:
+        self._guarded("hand switch", lambda now: self.monitor.hand_switch(bool(message.data), now))
+
+    def _on_session_status(self, message: SessionStatus) -> None:
+        self._guarded("session status", lambda now: self.monitor.session(message.state, now, message.state_name))
+
+    def _on_emergency_stop(self, request: Command.Request, response: Command.Response) -> Command.Response:
+        self._guarded("emergency stop", lambda now: self.monitor.emergency_stop(request.reason, now))
+        response.success, response.message = True, "STOP Category 1 latched"
+        return response
+
+    def _on_reset(self, request: Command.Request, response: Command.Response) -> Command.Response:
+        outcome = {}
+        self._guarded("reset", lambda now: outcome.update(result=self.monitor.reset(request.reason, now)))
+        response.success, response.message = outcome.get("result", (False, "reset failed: internal error"))
+        self._publish_status()
+        return response
+
+    def _on_status_timer(self) -> None:
+        self._guarded("status timer", lambda now: self.monitor.evaluate(now), always_publish=True)
+
+    def _on_set_parameters(self, parameters) -> SetParametersResult:
+        changes = {p.name: p.value for p in parameters if p.name in LIMITS_BY_NAME}
+        if not changes:
+            return SetParametersResult(successful=True)
+        successful, message = self.monitor.update_limits(changes)
+        self._flush_events()
+        return SetParametersResult(successful=successful, reason="" if successful else message)
+
+    # --------------------------------------------------------------- outputs
+    def _guarded(self, what: str, action, always_publish: bool = False) -> None:
+        """Run ``action(now)``; any exception latches an internal-error STOP (Category 0)."""
+        now = self._now()
+        try:
+            action(now)
+        except Exception as error:  # the monitor must never die silently on bad input
+            self.get_logger().error(f"evaluating {what} failed: {traceback.format_exc()}")
+            self.monitor.internal_error(f"evaluating {what} failed: {type(error).__name__}: {error}", now)
+        verdict = self.monitor.verdict
+        if always_publish or (verdict.level, verdict.stop_category, verdict.latched) != self._published:
+            self._publish_status()
+        self._flush_events()
+
+    def _publish_status(self) -> None:
+        verdict = self.monitor.verdict
+        now_ros = self.get_clock().now()
+        now = self._now()
+        message = SafetyStatus(level=verdict.level, stop_category=verdict.stop_category, latched=verdict.latched)
+        message.header.stamp = now_ros.to_msg()
+        message.header.frame_id = names.SAFETY_MONITOR
+        for active in verdict.faults:
+            since = now_ros.nanoseconds - int(max(0.0, now - active.since) * 1e9)
+            fault = Fault(code=active.fault.code, name=active.fault.name, text=active.text, level=active.level,
+                          stop_category=active.fault.category)
+            fault.since.sec, fault.since.nanosec = divmod(max(0, since), 1_000_000_000)
+            message.active_faults.append(fault)
+        self._sequence += 1
+        message.sequence = self._sequence
+        self._status_publisher.publish(message)
+        self._published = (verdict.level, verdict.stop_category, verdict.latched)
+
+    def _flush_events(self) -> None:
+        for text in self.monitor.drain_events():
+            if "STOP" in text or "refused" in text:
+                self.get_logger().warning(text)
+            else:
+                self.get_logger().info(text)
+            self._events_publisher.publish(String(data=f"{names.SAFETY_MONITOR}: {text}"))
+
+    def _on_diagnostics_timer(self) -> None:
+        array = DiagnosticArray()
+        array.header.stamp = self.get_clock().now().to_msg()
+        verdict = self.monitor.verdict
+        summary = DiagnosticStatus(name=f"{names.SAFETY_MONITOR}: verdict", hardware_id="swingboard",
+                                   level=_DIAGNOSTIC_LEVEL[verdict.level], message=verdict.describe()[:500])
+        summary.values = [KeyValue(key="sequence", value=str(self._sequence)),
+                          KeyValue(key="latched", value=str(verdict.latched)),
+                          KeyValue(key="armed", value=str(self.monitor.armed))]
+        array.status.append(summary)
+        for fault, result, latched in self.monitor.reports():
+            level = LEVEL_STOP if latched else result.level
+            status = DiagnosticStatus(name=f"{names.SAFETY_MONITOR}: {fault.name}", hardware_id="swingboard",
+                                      level=_DIAGNOSTIC_LEVEL[level],
+                                      message=result.text + (" (latched)" if latched else ""))
+            status.values = [KeyValue(key="code", value=str(fault.code)),
+                             KeyValue(key="stop_category", value=str(fault.category)),
+                             KeyValue(key="value", value=f"{result.value:.6g}"),
+                             KeyValue(key="limit", value=f"{result.limit:.6g}"),
+                             KeyValue(key="latched", value=str(latched))]
+            array.status.append(status)
+        self._diagnostics_publisher.publish(array)
+
+
+def main(args=None) -> int:
+    return run_node(SafetyMonitorNode, args=args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
