@@ -42,3 +42,6 @@ DRIVER_INIT = "~/init"
 DRIVER_ENABLE = "~/enable"
 DRIVER_HALT = "~/halt"
 DRIVER_RECOVER = "~/recover"
+
+# Joint names (sensor_msgs/JointState).
+CRANK_JOINT = "crank_joint"                         # the driven crank AB, angle unwrapped
