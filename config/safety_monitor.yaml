@@ -1,0 +1,56 @@
+# safety_monitor parameters (ROS params-file format); docs/safety.md explains every check.
+# SI units (rad, m/s, m/s^2, N*m, s); angles also shown in degrees in the comments.
+# hard_* are read-only ceilings: they may lower, never raise, the ceilings shipped in
+# swingboard_controller/safety_monitor.py. Each settable limit is ranged [minimum, its hard ceiling];
+# narrowing applies at once, widening is refused while a session runs.
+safety_monitor:
+  ros__parameters:
+    publish_rate: 100.0
+    diagnostics_rate: 1.0
+    linkage_config: ""
+    patient_mass: 4.5
+    patient_com_distance: 0.3
+    # Settable limits.
+    board_flexion_limit: 0.4886921905584123    # rad (28 deg)
+    board_extension_limit: 0.6632251157578453    # rad (38 deg)
+    board_range_margin: 0.05235987755982989    # rad (3 deg)
+    max_board_speed: 1.0    # m/s
+    max_board_acceleration: 4.903325    # m/s^2
+    board_acceleration_persistence: 0.02    # s
+    max_commanded_torque: 35.0    # N*m
+    max_measured_torque: 38.0    # N*m
+    measured_torque_persistence: 0.01    # s
+    max_tracking_error: 0.08726646259971647    # rad (5 deg)
+    tracking_error_persistence: 0.05    # s
+    max_interaction_torque: 15.0    # N*m
+    interaction_torque_persistence: 0.2    # s
+    board_state_timeout: 0.05    # s
+    setpoint_timeout: 0.1    # s
+    torque_command_timeout: 0.05    # s
+    plausible_crank_velocity: 35.0    # rad/s
+    plausible_crank_acceleration: 2000.0    # rad/s^2
+    crank_angle_jump_tolerance: 0.02    # rad
+    crank_velocity_jump_tolerance: 2.0    # rad/s
+    warn_fraction: 0.9    # 1
+    # Hard ceilings (read-only).
+    hard_board_flexion_limit: 0.5585053606381855    # rad (32 deg)
+    hard_board_extension_limit: 0.7330382858376184    # rad (42 deg)
+    hard_board_range_margin: 0.08726646259971647    # rad (5 deg)
+    hard_max_board_speed: 1.0    # m/s
+    hard_max_board_acceleration: 4.903325    # m/s^2
+    hard_board_acceleration_persistence: 0.1    # s
+    hard_max_commanded_torque: 40.0    # N*m
+    hard_max_measured_torque: 45.0    # N*m
+    hard_measured_torque_persistence: 0.05    # s
+    hard_max_tracking_error: 0.17453292519943295    # rad (10 deg)
+    hard_tracking_error_persistence: 0.2    # s
+    hard_max_interaction_torque: 25.0    # N*m
+    hard_interaction_torque_persistence: 0.5    # s
+    hard_board_state_timeout: 0.2    # s
+    hard_setpoint_timeout: 0.5    # s
+    hard_torque_command_timeout: 0.2    # s
+    hard_plausible_crank_velocity: 60.0    # rad/s
+    hard_plausible_crank_acceleration: 5000.0    # rad/s^2
+    hard_crank_angle_jump_tolerance: 0.1    # rad
+    hard_crank_velocity_jump_tolerance: 10.0    # rad/s
+    hard_warn_fraction: 1.0    # 1
