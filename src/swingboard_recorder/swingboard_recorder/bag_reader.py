@@ -69,6 +69,10 @@ class Bag:
         self.complete_files: list[pathlib.Path] = []
         self.files = self._find_files()
 
+    def _note(self, problem: str) -> None:
+        if problem not in self.problems:   # a second pass over the bag finds the same ones
+            self.problems.append(problem)
+
     def _find_files(self) -> list[pathlib.Path]:
         if not self.path.exists():
             raise BagReadError(f"{self.path}: no such file or directory")
@@ -77,13 +81,13 @@ class Bag:
         try:
             self.metadata = read_metadata_file(self.path)
         except MetadataError as error:
-            self.problems.append(f"{error}; reading the .mcap files found in the directory")
+            self._note(f"{error}; reading the .mcap files found in the directory")
         found = sorted(self.path.glob("*.mcap"), key=_file_index)
         if self.metadata is not None:
             listed = [self.path / p for p in self.metadata.get("relative_file_paths") or []]
             missing = [p.name for p in listed if not p.is_file()]
             if missing:
-                self.problems.append(f"{METADATA_FILE} lists missing files: {', '.join(missing)}")
+                self._note(f"{METADATA_FILE} lists missing files: {', '.join(missing)}")
             found = [p for p in listed if p.is_file()] + [p for p in found if p not in listed]
         if not found:
             raise BagReadError(f"{self.path}: no .mcap file in the bag directory")
@@ -102,7 +106,7 @@ class Bag:
                     yield message
                 usable += 1
             except BagReadError as error:
-                self.problems.append(str(error))
+                self._note(str(error))
         if usable == 0:
             raise BagReadError("; ".join(self.problems[-len(self.files):]) or f"{self.path}: unreadable")
 
@@ -147,14 +151,15 @@ class Bag:
                         complete = True
             except _READ_ERRORS as error:
                 position = stream.tell() if not stream.closed else "?"
-                self.problems.append(
+                self._note(
                     f"{path.name}: damaged or cut off near byte {position} ({_describe(error)}); "
                     f"kept the {count} messages before it")
                 return
         if complete:
-            self.complete_files.append(path)
+            if path not in self.complete_files:
+                self.complete_files.append(path)
         else:
-            self.problems.append(f"{path.name}: ends without summary and footer (recording was cut "
+            self._note(f"{path.name}: ends without summary and footer (recording was cut "
                                  f"off); kept the {count} messages of its complete chunks")
 
     def decoded(self, topics=None) -> Iterator[tuple[RawMessage, Any]]:
@@ -174,13 +179,42 @@ class Bag:
                 yield raw, decoder(raw.data)
             except _READ_ERRORS + (TypeError, AttributeError) as error:
                 if raw.topic not in failures:
-                    self.problems.append(f"{raw.topic}: cannot decode ({_describe(error)})")
+                    self._note(f"{raw.topic}: cannot decode ({_describe(error)})")
                 failures[raw.topic] = failures.get(raw.topic, 0) + 1
         for topic, n in failures.items():
             if n > 1:
-                self.problems.append(f"{topic}: {n} messages could not be decoded")
+                self._note(f"{topic}: {n} messages could not be decoded")
 
 
 def _describe(error: BaseException) -> str:
     text = str(error).strip()
     return f"{error.__class__.__name__}: {text}" if text else error.__class__.__name__
+
+
+def bag_topics(bag: Bag) -> dict[str, dict[str, Any]]:
+    """``{topic: {"type": ..., "offered_qos_profiles": [...]}}`` of the bag.
+
+    From metadata.yaml when the bag has one, else from the channel records of its files (a
+    full read of the files).
+    """
+    import yaml
+
+    topics: dict[str, dict[str, Any]] = {}
+    if bag.metadata is not None:
+        for entry in bag.metadata.get("topics_with_message_count") or []:
+            meta = entry.get("topic_metadata", {}) if isinstance(entry, dict) else {}
+            if "name" in meta and "type" in meta:
+                profiles = meta.get("offered_qos_profiles") or []
+                if isinstance(profiles, str):   # metadata versions < 9 stored a YAML string
+                    profiles = yaml.safe_load(profiles) or []
+                topics[meta["name"]] = {"type": meta["type"], "offered_qos_profiles": profiles}
+        if topics:
+            return topics
+    for message in bag.messages():
+        if message.topic not in topics:
+            try:
+                profiles = yaml.safe_load(message.channel.metadata.get("offered_qos_profiles", "")) or []
+            except yaml.YAMLError:
+                profiles = []
+            topics[message.topic] = {"type": message.type_name, "offered_qos_profiles": profiles}
+    return topics
