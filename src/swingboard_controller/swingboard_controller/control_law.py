@@ -32,7 +32,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 MODES = ("ff_pid", "pid_only", "ff_only")
 _MODE_WEIGHTS = {"ff_pid": (1.0, 1.0), "pid_only": (0.0, 1.0), "ff_only": (1.0, 0.0)}
@@ -108,8 +108,7 @@ class ControlSettings:
                 raise ValueError(f"{name} must be finite and >= 0, got {value}")
 
 
-@dataclass(frozen=True)
-class Reference:
+class Reference(NamedTuple):
     """Reference crank motion: angle (rad, unwrapped), velocity (rad/s), acceleration (rad/s^2)."""
 
     crank_angle: float
@@ -117,8 +116,7 @@ class Reference:
     crank_acceleration: float
 
 
-@dataclass(frozen=True)
-class MeasuredState:
+class MeasuredState(NamedTuple):
     """Measured crank state.
 
     Attributes
@@ -139,8 +137,7 @@ class MeasuredState:
     applied_torque: float = 0.0
 
 
-@dataclass(frozen=True)
-class ControlOutput:
+class ControlOutput(NamedTuple):
     """One cycle's command and its parts, N*m at the crank; errors in rad and rad/s."""
 
     torque: float
@@ -184,7 +181,7 @@ class _Ramp:
         self._progress = 1.0
 
     def advance(self, dt: float, duration: float) -> float:
-        if self._progress < 1.0:
+        if self._progress < 1.0:  # (a finished ramp costs one comparison: this runs at 1 kHz)
             self._progress = min(1.0, self._progress + dt / duration) if duration > 0.0 else 1.0
             self.value = self.start + (self.target - self.start) * self._progress
         return self.value
@@ -320,8 +317,8 @@ class ControlLaw:
             self._disable()
             return _zero_output(f"board state stale: age {age * 1e3:.1f} ms > "
                                 f"{settings.max_state_age * 1e3:.1f} ms", angle_error, velocity_error)
-        if not all(map(math.isfinite, (angle_error, velocity_error, reference.crank_acceleration,
-                                       state.applied_torque))):
+        if not (math.isfinite(angle_error) and math.isfinite(velocity_error)
+                and math.isfinite(reference.crank_acceleration) and math.isfinite(state.applied_torque)):
             self._disable()
             return _zero_output("reference or board state not finite")
         if not self._enabled:
@@ -331,7 +328,9 @@ class ControlLaw:
         self._last_stamp = max(self._last_stamp, state.stamp)
 
         duration = settings.transition_time
-        kp, ki, kd = (ramp.advance(dt, duration) for ramp in (self._kp, self._ki, self._kd))
+        kp = self._kp.advance(dt, duration)
+        ki = self._ki.advance(dt, duration)
+        kd = self._kd.advance(dt, duration)
         ff_weight = self._ff_weight.advance(dt, duration)
         fb_weight = self._fb_weight.advance(dt, duration)
         enable_blend = self._enable_blend.advance(dt, duration)

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 
 @dataclass(frozen=True)
@@ -60,8 +61,7 @@ class InteractionSettings:
             raise ValueError(f"release_fraction must be in (0, 1], got {self.release_fraction}")
 
 
-@dataclass(frozen=True)
-class InteractionStatus:
+class InteractionStatus(NamedTuple):
     """One sample's verdict.
 
     Attributes

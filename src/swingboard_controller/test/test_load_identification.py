@@ -14,8 +14,9 @@ from swingboard_controller.load_identification import (IdentificationSettings, L
 
 TRUE_THETA = np.array([0.74, 1.8, 0.05])
 SCALE = np.array([0.74, 1.8, 0.18])
+PRIOR = np.diag((0.5 * SCALE) ** 2)
 SETTINGS = IdentificationSettings(memory_time=20.0, excitation_time=1.0, excitation_threshold=0.05,
-                                  min_interval=0.0, initial_uncertainty=0.5, torque_noise=0.1)
+                                  min_excited_directions=3, min_interval=0.0, torque_noise=0.05)
 
 
 def samples(count, seed=1, dt=0.005, noise=0.05):
@@ -27,7 +28,7 @@ def samples(count, seed=1, dt=0.005, noise=0.05):
 
 
 def test_converges_to_the_true_parameters_with_honest_uncertainty():
-    rls = RecursiveLeastSquares(TRUE_THETA * [1.3, 0.7, 0.0], SCALE, SETTINGS)
+    rls = RecursiveLeastSquares(TRUE_THETA * [1.3, 0.7, 0.0], PRIOR, SCALE, SETTINGS)
     for t, phi, y in samples(12000):                      # 60 s, 3 memory times
         rls.update(t, phi, y)
     error = rls.theta - TRUE_THETA
@@ -40,34 +41,47 @@ def test_converges_to_the_true_parameters_with_honest_uncertainty():
 
 def test_forgetting_tracks_a_change():
     settings = IdentificationSettings(memory_time=2.0, excitation_time=1.0, excitation_threshold=0.05,
-                                      min_interval=0.0, torque_noise=0.1)
-    rls = RecursiveLeastSquares(TRUE_THETA, SCALE, settings)
+                                      min_excited_directions=3, min_interval=0.0, torque_noise=0.05)
+    rls = RecursiveLeastSquares(TRUE_THETA, PRIOR, SCALE, settings)
     changed = TRUE_THETA * 1.3
     for t, phi, _ in samples(4000):                       # 20 s, 10 memory times
         rls.update(t, phi, float(phi @ changed))
-    assert np.allclose(rls.theta, changed, rtol=1e-3)
+    assert np.allclose(rls.theta, changed, rtol=1e-3)   # the prior's pull is negligible with data
 
 
-def test_loss_of_excitation_freezes_estimate_and_covariance():
-    rls = RecursiveLeastSquares(TRUE_THETA, SCALE, SETTINGS)
+def test_loss_of_excitation_freezes_the_estimate_and_covariance_stays_bounded():
+    rls = RecursiveLeastSquares(TRUE_THETA, PRIOR, SCALE, SETTINGS)
     for t, phi, y in samples(1000):
         rls.update(t, phi, y)
-    covariance = rls.covariance.copy()
     # Board at rest: always the same regressor (one pose, gravity only).
     phi_rest = np.array([0.0, 4.0, 1.0])
-    moved = [rls.update(5.0 + 0.005 * k, phi_rest, float(phi_rest @ TRUE_THETA))
-             for k in range(4000)]                        # 20 s = 20 excitation windows
+    moved = []
+    for k in range(4000):                                 # 20 s = 20 excitation windows
+        moved.append(rls.update(5.0 + 0.005 * k, phi_rest, float(phi_rest @ TRUE_THETA)))
+        # Forgetting acts on the data, never on the prior: no covariance wind-up at any time.
+        assert np.all(np.diag(rls.parameter_covariance()) <= np.diag(PRIOR))
     assert not rls.excited and rls.excitation < SETTINGS.excitation_threshold
     frozen_from = max(k for k, used in enumerate(moved) if used) + 1
     assert frozen_from < 2000                             # frozen within 10 windows, for good
-    # Forgetting inflates P in the unseen directions only until the freeze (exp(t / memory_time)),
-    # not for the whole 20 s at rest (which would be a factor e).
-    growth_until_freeze = math.exp(frozen_from * 0.005 / SETTINGS.memory_time)
-    assert np.all(np.diag(rls.covariance) <= np.diag(covariance) * growth_until_freeze * 1.01)
+    assert np.all(np.abs(rls.theta - TRUE_THETA) < 0.01 * SCALE)   # consistent data: no drift
+
+
+def test_without_data_in_a_direction_the_prior_holds():
+    settings = IdentificationSettings(excitation_threshold=0.05, min_excited_directions=2,
+                                      min_interval=0.0, torque_noise=0.05)
+    prior_mean = TRUE_THETA * [1.2, 1.0, 1.0]
+    rls = RecursiveLeastSquares(prior_mean, PRIOR, SCALE, settings)
+    # Gravity-only motion (no acceleration): J_D is not observable, the moments are.
+    for k in range(4000):
+        t = 0.005 * k
+        phi = np.array([0.0, 4.0 * math.cos(t), 4.0 * math.sin(t)])
+        rls.update(t, phi, float(phi @ TRUE_THETA))
+    assert rls.theta[0] == pytest.approx(prior_mean[0])   # independent prior: J_D stays
+    assert rls.theta[1:] == pytest.approx(TRUE_THETA[1:], rel=1e-3)
 
 
 def test_never_excited_data_never_move_the_estimate():
-    rls = RecursiveLeastSquares(TRUE_THETA, SCALE, SETTINGS)
+    rls = RecursiveLeastSquares(TRUE_THETA, PRIOR, SCALE, SETTINGS)
     phi_rest = np.array([0.0, 4.0, 1.0])
     # A 2 N*m bias (unmodelled friction at rest) must not be read as a load change.
     moved = [rls.update(0.005 * k, phi_rest, float(phi_rest @ TRUE_THETA) + 2.0) for k in range(2000)]
@@ -75,7 +89,7 @@ def test_never_excited_data_never_move_the_estimate():
 
 
 def test_disallowed_and_not_finite_samples_are_ignored():
-    rls = RecursiveLeastSquares(TRUE_THETA, SCALE, SETTINGS)
+    rls = RecursiveLeastSquares(TRUE_THETA, PRIOR, SCALE, SETTINGS)
     phi = np.array([1.0, 1.0, 1.0])
     assert not rls.update(0.0, phi, 100.0, allow=False)
     assert not rls.update(0.1, np.array([1.0, math.nan, 0.0]), 1.0)
@@ -84,17 +98,21 @@ def test_disallowed_and_not_finite_samples_are_ignored():
 
 
 def test_min_interval_decimates():
-    settings = IdentificationSettings(min_interval=0.01, excitation_threshold=0.0)
-    rls = RecursiveLeastSquares(TRUE_THETA, SCALE, settings)
+    settings = IdentificationSettings(min_interval=0.01, excitation_threshold=0.0, min_excited_directions=1)
+    rls = RecursiveLeastSquares(TRUE_THETA, PRIOR, SCALE, settings)
     used = sum(rls.update(k * 0.001, np.array([1.0, 2.0, 3.0]), 1.0) for k in range(100))
     assert used == 10
 
 
-def test_invalid_settings_and_scales_are_rejected():
+def test_invalid_settings_scales_and_prior_are_rejected():
+    with pytest.raises(ValueError, match="min_excited_directions"):
+        RecursiveLeastSquares(TRUE_THETA, PRIOR, SCALE, IdentificationSettings(min_excited_directions=0))
+    with pytest.raises(ValueError, match="positive definite"):
+        RecursiveLeastSquares(TRUE_THETA, -PRIOR, SCALE, SETTINGS)
     with pytest.raises(ValueError, match="memory_time"):
-        RecursiveLeastSquares(TRUE_THETA, SCALE, IdentificationSettings(memory_time=0.0))
+        RecursiveLeastSquares(TRUE_THETA, PRIOR, SCALE, IdentificationSettings(memory_time=0.0))
     with pytest.raises(ValueError, match="scales"):
-        RecursiveLeastSquares(TRUE_THETA, [1.0, 0.0, 1.0], SETTINGS)
+        RecursiveLeastSquares(TRUE_THETA, PRIOR, [1.0, 0.0, 1.0], SETTINGS)
 
 
 @pytest.mark.parametrize("load", [LoadParameters(4.5, 0.40, 0.0, 0.02),
