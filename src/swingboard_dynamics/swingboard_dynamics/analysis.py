@@ -1,0 +1,242 @@
+"""Whole-cycle design analysis: kinematic and torque metrics, energy, motor sizing, joint
+forces, stresses, and the model's own numerical checks. Vectorised over crank angles."""
+
+import dataclasses
+import math
+
+import numpy as np
+
+from .dynamics import LinkageDynamics, Plant
+from .forces import joint_forces, link_stresses
+from .config import config_from_dict, config_to_dict, deep_merge
+
+TORQUE_PARTS = ('inertial', 'gravity', 'damping', 'spring', 'friction', 'coulomb', 'total')
+JOINTS = ('A', 'B', 'C', 'D')
+
+
+def constant_speed_motion(crank_speed, samples=3600, start=0.0):
+    """One crank revolution at constant speed: (t, q, qd, qdd) arrays, uniform in time."""
+    period = 2.0 * math.pi / abs(crank_speed)
+    t = np.arange(samples) * (period / samples)
+    q = start + crank_speed * t
+    return t, q, np.full(samples, float(crank_speed)), np.zeros(samples)
+
+
+def _peak_rms(values, weights):
+    return {'peak': float(np.max(np.abs(values))),
+            'rms': float(np.sqrt(np.sum(weights * values * values) / np.sum(weights)))}
+
+
+def _time_weights(t, period):
+    """Trapezoid-free weights for samples of a periodic motion: each sample stands for the time
+    to the next one (the last one up to ``period``)."""
+    return np.diff(np.append(t, t[0] + period))
+
+
+def point_metrics(linkage, cycle, qd, qdd, name):
+    """Stroke, speed, acceleration and jerk of point B, C or E over the motion (qddd = 0
+    between samples is assumed only for constant speed; jerk uses the analytic third
+    derivative)."""
+    radius = {'B': None, 'C': linkage.config.rocker,
+              'E': linkage.config.rocker + linkage.config.board_extension}[name]
+    position = cycle[name]
+    if radius is None:
+        rate, accel, jerk_rate = qd, qdd, 0.0 * qd
+        direction = position / linkage.config.crank
+        radius = linkage.config.crank
+    else:
+        v1, v2, v3 = cycle['v1'], cycle['v2'], cycle['v3']
+        rate = v1 * qd
+        accel = v2 * qd * qd + v1 * qdd
+        jerk_rate = v3 * qd ** 3 + 3.0 * v2 * qd * qdd
+        direction = (position - linkage.config.ground * np.exp(1j * linkage.config.ground_angle)) / radius
+    velocity = radius * 1j * rate * direction
+    acceleration = radius * (1j * accel - rate * rate) * direction
+    jerk = radius * (1j * (jerk_rate - rate ** 3) - 3.0 * rate * accel) * direction
+    return {
+        'stroke_vertical_m': float(np.ptp(position.imag)),
+        'stroke_horizontal_m': float(np.ptp(position.real)),
+        'peak_speed_m_s': float(np.max(np.abs(velocity))),
+        'peak_accel_m_s2': float(np.max(np.abs(acceleration))),
+        'peak_jerk_m_s3': float(np.max(np.abs(jerk))),
+    }
+
+
+def motor_requirements(config, crank_torque, crank_velocity, weights):
+    """Motor-side requirements through the reducer, with margins against the configured motor.
+
+    Motor torque = crank torque / (ratio * efficiency) when the motor drives (power > 0) and
+    crank torque * efficiency / ratio when it brakes; motor speed = crank speed * ratio.
+    """
+    ratio, efficiency = config.reducer.ratio, config.reducer.efficiency
+    driving = crank_torque * crank_velocity >= 0.0
+    motor_torque = np.where(driving, crank_torque / (ratio * efficiency),
+                            crank_torque * efficiency / ratio)
+    motor_speed = crank_velocity * ratio
+    motor_power = motor_torque * motor_speed
+    continuous = float(np.sqrt(np.sum(weights * motor_torque ** 2) / np.sum(weights)))
+    peak = float(np.max(np.abs(motor_torque)))
+    speed = float(np.max(np.abs(motor_speed)))
+    motor = config.motor
+    return {
+        'continuous_torque_nm': continuous,
+        'peak_torque_nm': peak,
+        'peak_speed_rpm': speed * 60.0 / (2.0 * math.pi),
+        'mean_power_w': float(np.sum(weights * motor_power) / np.sum(weights)),
+        'peak_power_w': float(np.max(motor_power)),
+        'rated_torque_margin': motor.rated_torque / continuous if continuous > 0 else math.inf,
+        'peak_torque_margin': motor.peak_torque / peak if peak > 0 else math.inf,
+        'speed_margin': motor.max_speed / speed if speed > 0 else math.inf,
+    }
+
+
+def analyze(dynamics, motion=None, samples=3600, with_checks=True):
+    """Full analysis of one design over one cycle.
+
+    Parameters
+    ----------
+    dynamics : LinkageDynamics
+    motion : tuple of arrays (t, q, qd, qdd), optional
+        One period of any crank motion (sampled in time; the period is t[-1] + (t[1] - t[0])).
+        Default: one revolution at the design's ``crank_speed``.
+    samples : int
+        Crank angles for the default motion.
+    with_checks : bool
+        Also run the numerical checks (simulations; slower).
+
+    Returns
+    -------
+    dict
+        JSON-ready: the keys listed in docs/dynamics.md (the CLI's ``--json``), plus 'arrays'
+        with the per-sample data for plotting (removed by the CLI before printing).
+    """
+    config, linkage = dynamics.config, dynamics.linkage
+    if motion is None:
+        motion = constant_speed_motion(config.crank_speed, samples)
+    t, q, qd, qdd = (np.asarray(x, dtype=float) for x in motion)
+    period = t[-1] + (t[1] - t[0])
+    weights = _time_weights(t, period)
+    cycle = linkage.cycle(q)
+    breakdown = dynamics.inverse_dynamics(q, qd, qdd)
+    forces = joint_forces(dynamics, q, qd, qdd)
+    stresses = link_stresses(dynamics, forces)
+    power = {part: getattr(breakdown, part) * qd for part in TORQUE_PARTS}
+    energy_net = {part: float(np.sum(weights * power[part])) for part in TORQUE_PARTS}
+    energy_positive = {part: float(np.sum(weights * np.maximum(power[part], 0.0)))
+                       for part in TORQUE_PARTS}
+    transmission = cycle['transmission_angle']
+    low, high = linkage.board_angle_limits()
+    result = {
+        'design': config.source,
+        'grashof_class': linkage.grashof_class,
+        'rocker_swing_deg': math.degrees(linkage.rocker_swing),
+        'board_angle_limits_deg': {'min': math.degrees(low), 'max': math.degrees(high)},
+        'neutral_rocker_angle_deg': math.degrees(linkage.neutral_rocker_angle),
+        'time_ratio': linkage.time_ratio,
+        'stroke_crank_angle_deg': {'forward': math.degrees(linkage.forward_stroke_angle),
+                                   'return': math.degrees(linkage.return_stroke_angle)},
+        'dead_centre_crank_angles_deg': [math.degrees(x) for x in linkage.dead_centre_crank_angles()],
+        'transmission_angle_deg': {'min': math.degrees(float(transmission.min())),
+                                   'max': math.degrees(float(transmission.max()))},
+        'crank_speed_rad_s': float(np.sum(weights * np.abs(qd)) / period),  # mean
+        'cycle_period_s': float(period),
+        'points': {name: point_metrics(linkage, cycle, qd, qdd, name) for name in ('B', 'C', 'E')},
+        'torque_nm': {part: _peak_rms(getattr(breakdown, part), weights) for part in TORQUE_PARTS},
+        'power_w': {'peak': float(np.max(power['total'])),
+                    'mean': float(np.sum(weights * power['total']) / period)},
+        'energy_per_cycle_j': energy_net['total'],
+        'energy_j': {'net': energy_net, 'positive': energy_positive},
+        'motor': motor_requirements(config, breakdown.total, qd, weights),
+        'crank_torque_limit_nm': dynamics.crank_torque_limit,
+        'joint_force_n': {j: float(np.max(np.abs(getattr(forces, j)))) for j in JOINTS},
+        'joint_force_rms_n': {j: float(np.sqrt(np.sum(weights * np.abs(getattr(forces, j)) ** 2)
+                                               / period)) for j in JOINTS},
+        'stress_mpa': {name: {'axial': s.axial / 1e6, 'bending': s.bending / 1e6,
+                              'torsion': s.torsion / 1e6, 'von_mises': s.von_mises / 1e6,
+                              'material': s.material, 'yield': s.yield_strength / 1e6,
+                              'critical_section_m': s.critical_section}
+                       for name, s in stresses.items()},
+        'safety_factor': {name: float(s.safety_factor) for name, s in stresses.items()},
+        'min_safety_factor': float(min(s.safety_factor for s in stresses.values())),
+        'load': None if dynamics.load is None else dataclasses.asdict(dynamics.load),
+    }
+    if with_checks:
+        result['checks'] = numerical_checks(dynamics, cycle, forces, breakdown)
+    result['arrays'] = {'t': t, 'q': q, 'qd': qd, 'qdd': qdd, 'cycle': cycle,
+                        'breakdown': breakdown, 'forces': forces}
+    return result
+
+
+def lossless(dynamics):
+    """The same design and load with every loss (damping, friction, Coulomb) set to zero."""
+    zero = {j: 0.0 for j in JOINTS}
+    data = deep_merge(config_to_dict(dynamics.config), {'mass_model': {
+        'damping': zero, 'coulomb': zero,
+        'reducer': {'viscous_friction': 0.0, 'coulomb_friction': 0.0}}})
+    return LinkageDynamics(config_from_dict(data, dynamics.config.source), load=dynamics.load)
+
+
+def energy_drift(dynamics, duration=10.0, dt=1e-3, start_angle=None):
+    """Undriven, lossless RK4 run: max |E(t) - E(0)| (J) and drift per crank-speed cycle."""
+    conservative = lossless(dynamics)
+    q0 = dynamics.linkage.dead_centre_crank_angles()[0] + 1.0 if start_angle is None else start_angle
+    plant = Plant(conservative, crank_angle=q0, crank_velocity=0.0)
+    start = conservative.energy(q0, 0.0)
+    worst = 0.0
+    for _ in range(round(duration / dt)):
+        q, qd, _ = plant.step(0.0, dt)
+        worst = max(worst, abs(conservative.energy(q, qd) - start))
+    cycles = duration / (2.0 * math.pi / dynamics.config.crank_speed)
+    return {'max_energy_error_j': worst,
+            'final_energy_error_j': conservative.energy(plant.crank_angle, plant.crank_velocity) - start,
+            'per_cycle_j': abs(conservative.energy(plant.crank_angle, plant.crank_velocity) - start) / cycles,
+            'duration_s': duration, 'dt_s': dt, 'initial_energy_j': start}
+
+
+def periodicity(dynamics, cycles=4, dt=1e-3, natural_frequency=20.0):
+    """Track constant crank speed from a 0.05 rad offset at rest in RK4 at ``dt`` with
+    computed-torque control (feed-forward + I_eq(q) * PD, critically damped at
+    ``natural_frequency`` rad/s, torque held over each step), and compare the crank state at the
+    start of the last two revolutions.
+
+    Returns the state difference (rad, rad/s), the cycle match in percent (100 * (1 - |delta
+    qd| / crank speed)) and the peak tracking error over the last revolution.
+    """
+    speed = dynamics.config.crank_speed
+    period = 2.0 * math.pi / speed
+    steps = round(period / dt)
+    dt = period / steps
+    kp, kd = natural_frequency ** 2, 2.0 * natural_frequency
+    plant = Plant(dynamics, crank_angle=0.05, crank_velocity=0.0)
+    starts = []
+    worst = 0.0
+    for cycle in range(cycles):
+        starts.append((plant.crank_angle - speed * plant.time, plant.crank_velocity))
+        for _ in range(steps):
+            reference = speed * plant.time
+            inertia = dynamics.equivalent_inertia(plant.crank_angle)[0]
+            torque = (dynamics.feedforward_torque(reference, speed, 0.0)
+                      + inertia * (kp * (reference - plant.crank_angle)
+                                   + kd * (speed - plant.crank_velocity)))
+            plant.step(torque, dt)
+            if cycle == cycles - 1:
+                worst = max(worst, abs(plant.crank_angle - speed * plant.time))
+    (e1, w1), (e2, w2) = starts[-2], starts[-1]
+    return {'angle_difference_rad': abs(e2 - e1), 'speed_difference_rad_s': abs(w2 - w1),
+            'cycle_match_percent': 100.0 * (1.0 - abs(w2 - w1) / speed),
+            'last_cycle_tracking_error_rad': worst}
+
+
+def numerical_checks(dynamics, cycle, forces, breakdown):
+    """The model's self-checks: loop closure, Newton-Euler vs Lagrange, energy, periodicity."""
+    config = dynamics.config
+    d_point = config.ground * np.exp(1j * config.ground_angle)
+    closure = max(float(np.max(np.abs(np.abs(cycle['B']) - config.crank))),
+                  float(np.max(np.abs(np.abs(cycle['C'] - cycle['B']) - config.coupler))),
+                  float(np.max(np.abs(np.abs(cycle['C'] - d_point) - config.rocker))))
+    return {
+        'loop_closure_residual_m': closure,
+        'newton_euler_vs_lagrange_nm': float(np.max(np.abs(forces.crank_torque - breakdown.total))),
+        'energy': energy_drift(dynamics),
+        'periodicity': periodicity(dynamics),
+    }
