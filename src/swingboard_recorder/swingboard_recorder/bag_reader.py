@@ -14,7 +14,7 @@ import struct
 import zlib
 from typing import Any, Iterator
 
-from mcap.exceptions import McapError
+from mcap.exceptions import EndOfFile, McapError
 from mcap.records import Channel, Footer, Header, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 from mcap_ros2.decoder import DecoderFactory
@@ -187,6 +187,8 @@ class Bag:
 
 
 def _describe(error: BaseException) -> str:
+    if isinstance(error, EndOfFile):
+        return "the file ends inside a record"
     text = str(error).strip()
     return f"{error.__class__.__name__}: {text}" if text else error.__class__.__name__
 

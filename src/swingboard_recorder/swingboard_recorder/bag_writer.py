@@ -126,6 +126,7 @@ class BagWriter:
         self._metadata_written = clock()
         self._prepare_directory()
         self._open_file()
+        self.write_metadata()   # the directory is a (still empty) bag from the start
 
     def _prepare_directory(self) -> None:
         self.directory.mkdir(parents=True, exist_ok=True)

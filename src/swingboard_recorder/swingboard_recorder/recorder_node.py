@@ -118,6 +118,7 @@ class RecorderNode(Node):
         self._refused: set[str] = set()
         self._parameter_clients: dict[str, AsyncParameterClient] = {}
         self._parameters_requested: set[str] = set()
+        self.parameters_stored: set[str] = set()
         self.writer = BackgroundBagWriter(lambda: BagWriter(
             directory, self.session_id, compression=self.settings["compression"],
             chunk_size=self.settings["chunk_size"], chunk_interval=self.settings["chunk_interval"],
@@ -228,6 +229,7 @@ class RecorderNode(Node):
         values = {name: json.dumps(_jsonable(parameter_value_to_python(value)))
                   for name, value in zip(parameter_names, result.values)}
         self.writer.add_metadata(PARAMETERS_RECORD + node.lstrip("/"), values)
+        self.parameters_stored.add(node)
         self.get_logger().info(f"stored {len(values)} parameters of {node}")
 
     # -- status and shutdown -----------------------------------------------------------------
@@ -247,6 +249,8 @@ class RecorderNode(Node):
 
     def destroy_node(self) -> None:
         """Stop receiving, then finish the bag (summary, metadata) before the node goes."""
+        if self._stop_intake.is_set():
+            return
         self._stop_intake.set()
         self._intake_thread.join()
         self._sources = ()
