@@ -117,7 +117,8 @@ class Session:
         self._returning = False
         self._warmed_up = False
         self._target: AcceptedRange | None = None
-        self._range: AcceptedRange | None = None
+        self._range: AcceptedRange | None = None          # range of the cycle being run
+        self._first_range: AcceptedRange | None = None
         self._reduced_cycles_left = 0
         self._cycle = 0
         self._session_start = 0.0
@@ -160,7 +161,7 @@ class Session:
             return Result(False, f"cannot move to the first position: {error}")
         self._clock = ProfileClock(now, 0.0, 1.0)
         self._segments, self._index = segments or [self._hold_segment(0.0, q0, mp.PHASE_TO_START, 0.0)], 0
-        self._range, self._reduced_cycles_left, self._cycle = first, 0, 0
+        self._range, self._first_range, self._reduced_cycles_left, self._cycle = None, first, 0, 0
         self._pending = self._queued = None
         self._returning = False
         self._warmed_up = first == self._target
@@ -291,7 +292,7 @@ class Session:
 
     def status(self, now: float) -> Status:
         settings = self.settings
-        shown = self._range or self._accepted_or_none(settings)
+        shown = self._range or self._first_range or self._accepted_or_none(settings)
         elapsed = remaining = 0.0
         if self.state in SESSION_STATES and self._clock is not None:
             tau = self._clock.at(now)[0]
@@ -480,7 +481,7 @@ class Session:
         q = segment.crank_state(tau - segment.start_time)[0]
         settings = self.settings
         reduced = self._scaled_range(self._target, min(settings.reversal_range_fraction, 0.999))
-        current = self._range
+        current = self._range or self._first_range
         self._clock.reset(now, tau, 1.0)
         start, _, rising = self.strokes.interval(q)
         if heading_flexion:
@@ -537,6 +538,8 @@ class Session:
     def _next_range(self) -> AcceptedRange:
         """The next cycle's range: one step (range_step_deg per end) closer to the target."""
         current, target = self._range, self._target
+        if current is None:
+            return self._first_range
         if self._reduced_cycles_left > 0:
             self._reduced_cycles_left -= 1
             return current
