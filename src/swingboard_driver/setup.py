@@ -9,6 +9,8 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
+        ('share/' + package_name + '/eds', ['eds/swingboard_drive.eds']),
+        ('share/' + package_name + '/config', ['config/driver.yaml']),
     ],
     install_requires=['setuptools'],
     zip_safe=True,

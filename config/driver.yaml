@@ -1,0 +1,40 @@
+# Parameters of the swingboard CiA 402 servo driver (ros2 params-file format). SI units;
+# torques N*m at the crank unless the name says otherwise. Descriptions: docs/driver.md or
+# `ros2 param describe /driver <name>`. Values apply at configure.
+driver:
+  ros__parameters:
+    backend: sim_can             # socketcan (the bed) | sim_can (emulated drive) | plant (no CAN)
+    autostart: false             # configure + activate at start-up (run.sh sets true)
+    allow_sim_fallback: false    # socketcan unavailable: true = simulated plant (loudly), false = fail
+    can_interface: socketcan
+    can_channel: can0
+    can_bitrate: 1000000
+    eds_file: ""                 # "" = installed share/swingboard_driver/eds/swingboard_drive.eds
+    candump_log: ""              # e.g. /tmp/driver.candump.log
+    drive_node_id: 2
+    master_node_id: 1
+    cycle_period: 0.001          # s, SYNC period
+    drive_heartbeat_period: 0.05 # s
+    master_heartbeat_period: 0.05
+    heartbeat_timeout_factor: 3.0
+    rpdo_deadline: 0.02          # s
+    encoder_increments_per_rev: 131072
+    gear_ratio: 10.0
+    rated_torque: 1.27           # N*m at the motor (0x6076)
+    max_torque: 38.0             # N*m at the crank (= motor peak 3.8 N*m x 10)
+    over_torque: 40.0
+    over_speed: 2.5              # rad/s at the crank (~24 rpm)
+    following_window: 0.2        # rad
+    following_time: 0.1          # s
+    stale_hold_cycles: 2
+    stale_fault_cycles: 10
+    enable_timeout: 1.0          # s
+    quick_stop_deceleration: 4.0 # rad/s^2 at the crank
+    command_timeout: 0.02        # s
+    safety_timeout: 0.1          # s
+    setpoint_timeout: 0.05       # s
+    linkage_config: ""           # "" = swingboard_dynamics.default_config() (= config/linkage.yaml)
+    patient_load_mass: -1.0      # kg, simulated load; -1 = the design's load
+    patient_load_distance: 0.40  # m
+    initial_crank_angle: 0.0     # rad, simulated bed at power-up
+    joint_state_decimation: 10

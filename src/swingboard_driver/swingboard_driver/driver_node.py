@@ -1,0 +1,459 @@
+"""The ``driver`` lifecycle node: a thin rclpy shell around the CiA 402 master.
+
+configure: open the backend, NMT reset + SDO configuration, start the cyclic thread (the drive
+stays disabled, BoardState flows). activate: walk to Operation enabled with zero torque and a
+bounded timeout. deactivate: quick stop, then disabled. cleanup/shutdown: stop and release.
+"""
+from __future__ import annotations
+
+import math
+import os
+import time
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+from std_srvs.srv import Trigger
+from swingboard_common import names, qos
+from swingboard_common.entry import run_node
+from swingboard_common.parameters import ParameterSpec, declare_parameters, validate_choices
+from swingboard_msgs.msg import BoardState, SafetyStatus, TherapySetpoint, TorqueCommand
+
+from .backends import BACKENDS, BackendError, BackendOptions, dynamics_plant_factory, open_stack
+from .board import board_kinematics
+from .can_link import LinkError, LinkSettings
+from .cia402 import DriveState
+from .command_gate import CommandGate, GateSettings
+from .cyclic import CyclicRunner
+from .master import POWERED, DriveMaster, Supervision
+from .units import DriveScaling
+
+SPECS = [
+    ParameterSpec("backend", "sim_can", "socketcan (the bed), sim_can (emulated drive on a virtual CAN bus) "
+                  "or plant (simulated plant, no CAN)", choices=BACKENDS),
+    ParameterSpec("autostart", False, "configure and activate at start-up"),
+    ParameterSpec("allow_sim_fallback", False, "if the CAN interface cannot be opened: true = run on the "
+                  "simulated plant (reported loudly), false = configure fails"),
+    ParameterSpec("can_interface", "socketcan", "python-can interface of the bed's bus"),
+    ParameterSpec("can_channel", "can0", "CAN channel of the bed's bus"),
+    ParameterSpec("can_bitrate", 1_000_000, "bit/s (the cyclic exchange needs 1 Mbit/s)", 125_000, 1_000_000),
+    ParameterSpec("eds_file", "", "drive EDS; empty = the installed swingboard_drive.eds"),
+    ParameterSpec("candump_log", "", "path of a candump-format log of every frame; empty = off"),
+    ParameterSpec("drive_node_id", 2, "CANopen node id of the drive", 1, 127),
+    ParameterSpec("master_node_id", 1, "CANopen node id of this master (its heartbeat)", 1, 127),
+    ParameterSpec("cycle_period", 0.001, "s, SYNC period of the cyclic loop", 0.0005, 0.01),
+    ParameterSpec("drive_heartbeat_period", 0.05, "s, drive's producer heartbeat (0x1017)", 0.01, 1.0),
+    ParameterSpec("master_heartbeat_period", 0.05, "s, this master's heartbeat", 0.01, 1.0),
+    ParameterSpec("heartbeat_timeout_factor", 3.0, "a heartbeat is lost after this many periods", 1.5, 10.0),
+    ParameterSpec("rpdo_deadline", 0.02, "s, the drive faults without RPDO1 for this long (0x1400:5)", 0.002, 1.0),
+    ParameterSpec("encoder_increments_per_rev", 131072, "encoder increments per motor revolution (0x608F)", 1, 1 << 30),
+    ParameterSpec("gear_ratio", 10.0, "motor revolutions per crank revolution (0x6091)", 0.1, 1000.0),
+    ParameterSpec("rated_torque", 1.27, "N*m at the motor, drive's rated torque (0x6076)", 0.01, 1000.0),
+    ParameterSpec("max_torque", 38.0, "N*m at the crank, command limit (0x6072)", 0.1, 1000.0),
+    ParameterSpec("over_torque", 40.0, "N*m at the crank, measured torque fault limit (>= max_torque)", 0.1, 1000.0),
+    ParameterSpec("over_speed", 2.5, "rad/s at the crank, velocity fault limit", 0.05, 50.0),
+    ParameterSpec("following_window", 0.2, "rad, crank angle tracking window around /swingboard/setpoint", 0.001, 6.3),
+    ParameterSpec("following_time", 0.1, "s, time outside the window before the fault", 0.0, 10.0),
+    ParameterSpec("stale_hold_cycles", 2, "cycles the last feedback/command is held without TPDOs", 0, 10),
+    ParameterSpec("stale_fault_cycles", 10, "cycles without TPDOs before the stale-feedback fault", 1, 1000),
+    ParameterSpec("enable_timeout", 1.0, "s, bound of the walk to Operation enabled", 0.05, 30.0),
+    ParameterSpec("quick_stop_deceleration", 4.0, "rad/s^2 at the crank, quick stop ramp (0x6085)", 0.1, 1000.0),
+    ParameterSpec("command_timeout", 0.02, "s, a TorqueCommand older than this gives zero torque", 0.001, 1.0),
+    ParameterSpec("safety_timeout", 0.1, "s, a SafetyStatus older than this (or not advancing) = no torque",
+                  0.005, 5.0),
+    ParameterSpec("setpoint_timeout", 0.05, "s, TherapySetpoint freshness for the following window", 0.001, 5.0),
+    ParameterSpec("linkage_config", "", "linkage design YAML; empty = swingboard_dynamics.default_config()"),
+    ParameterSpec("patient_load_mass", -1.0, "kg of the simulated patient load; -1 = the design's load, "
+                  "0 = none", -1.0, 50.0),
+    ParameterSpec("patient_load_distance", 0.40, "m, simulated load's centre of mass from D along the rocker",
+                  0.0, 2.0),
+    ParameterSpec("initial_crank_angle", 0.0, "rad, crank angle of the simulated bed at power-up", -100.0, 100.0),
+    ParameterSpec("joint_state_decimation", 10, "publish JointState every N cycles", 1, 1000),
+]
+SPEC_BY_NAME = {spec.name: spec for spec in SPECS}
+EVENT_PERIOD = 0.05
+
+
+def installed_eds() -> str:
+    from ament_index_python.packages import get_package_share_directory
+    return os.path.join(get_package_share_directory("swingboard_driver"), "eds", "swingboard_drive.eds")
+
+
+class DriverNode(LifecycleNode):
+    def __init__(self, context=None, **kwargs):
+        super().__init__(names.DRIVER, context=context, **kwargs)
+        self.values = declare_parameters(self, SPECS)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self._stack = None
+        self._master: DriveMaster | None = None
+        self._runner: CyclicRunner | None = None
+        self._gate: CommandGate | None = None
+        self._linkage = None
+        self._cycle_count = 0
+        self._bus_sample = (time.monotonic(), 0, 0)
+        self._bus_rate = (0.0, 0.0)
+        self._board_publisher = self.create_publisher(BoardState, names.BOARD_STATE, qos.CONTROL)
+        self._joint_publisher = self.create_publisher(JointState, names.JOINT_STATES, qos.CONTROL)
+        self._diagnostics_publisher = self.create_publisher(DiagnosticArray, names.DIAGNOSTICS, 10)
+        self._events_publisher = self.create_publisher(String, names.EVENTS, qos.STATUS)
+        self.create_subscription(TorqueCommand, names.TORQUE_COMMAND, self._on_torque_command, qos.CONTROL)
+        self.create_subscription(SafetyStatus, names.SAFETY_STATUS, self._on_safety_status, qos.STATUS)
+        self.create_subscription(TherapySetpoint, names.SETPOINT, self._on_setpoint, qos.CONTROL)
+        self.create_service(Trigger, names.DRIVER_INIT, self._on_init)
+        self.create_service(Trigger, names.DRIVER_ENABLE, self._on_enable)
+        self.create_service(Trigger, names.DRIVER_HALT, self._on_halt)
+        self.create_service(Trigger, names.DRIVER_RECOVER, self._on_recover)
+        self.create_timer(1.0, self._publish_diagnostics)
+        self.create_timer(EVENT_PERIOD, self._drain_events)
+        if self.values["autostart"]:
+            self.trigger_configure()
+            if self._stack is not None:
+                self.trigger_activate()
+
+    # -- parameters -----------------------------------------------------------------------------
+    def _on_set_parameters(self, parameters) -> SetParametersResult:
+        result = validate_choices(SPEC_BY_NAME, parameters)
+        if not result.successful:
+            return result
+        if self._stack is not None:
+            return SetParametersResult(successful=False, reason="driver parameters apply at configure: "
+                                       "deactivate and clean up the driver first")
+        values = dict(self.values)
+        values.update({p.name: p.value for p in parameters})
+        problem = check_values(values)
+        if problem:
+            return SetParametersResult(successful=False, reason=problem)
+        self.values = values
+        return SetParametersResult(successful=True)
+
+    # -- lifecycle --------------------------------------------------------------------------------
+    def on_configure(self, state) -> TransitionCallbackReturn:
+        v = self.values
+        try:
+            problem = check_values(v)
+            if problem:
+                raise ValueError(problem)
+            scaling = DriveScaling(v["encoder_increments_per_rev"], v["gear_ratio"], v["rated_torque"])
+            settings = link_settings(v, scaling)
+            make_plant = dynamics_plant_factory(v["linkage_config"], v["patient_load_mass"],
+                                                v["patient_load_distance"])
+            self._linkage = make_plant.dynamics.linkage
+            options = BackendOptions(v["backend"], v["can_interface"], v["can_channel"], v["can_bitrate"],
+                                     v["allow_sim_fallback"], v["eds_file"] or installed_eds(), v["candump_log"],
+                                     v["initial_crank_angle"])
+            self._stack = open_stack(options, settings, scaling, make_plant)
+            if self._stack.fallback_reason:
+                self.get_logger().error(self._stack.fallback_reason)
+                self._event(f"driver: {self._stack.fallback_reason}")
+            self._stack.link.configure()
+        except (BackendError, LinkError, ValueError, OSError) as error:
+            self.get_logger().error(f"configure failed: {error}")
+            self._release()
+            return TransitionCallbackReturn.FAILURE
+        self._gate = CommandGate(GateSettings(v["command_timeout"], v["safety_timeout"], v["setpoint_timeout"]))
+        self._master = DriveMaster(self._stack.link, scaling, supervision(v), v["cycle_period"])
+        self._start_cycle()
+        self.get_logger().info(f"configured: backend {self._stack.backend}"
+                               f"{' (SIMULATED)' if self._stack.simulated else ''}, drive disabled")
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state) -> TransitionCallbackReturn:
+        ok, message = self._request("enable")
+        if not ok:
+            self.get_logger().error(f"activate refused: {message}")
+            return TransitionCallbackReturn.FAILURE
+        deadline = time.monotonic() + self.values["enable_timeout"] + 0.5
+        while time.monotonic() < deadline:
+            output = self._master.last_output
+            if self._master.faults:
+                break
+            if output is not None and output.drive_state == DriveState.OPERATION_ENABLED:
+                self.get_logger().info("active: drive in Operation enabled")
+                return super().on_activate(state)
+            if output is not None and output.inhibit_flags & 2:
+                self.get_logger().warning("active: no fresh OK safety status yet, the drive stays "
+                                          "disabled (brake on) until one arrives")
+                return super().on_activate(state)
+            time.sleep(0.005)
+        self.get_logger().error("activate failed: " + ("; ".join(self._master.faults.texts())
+                                                       or "drive did not reach Operation enabled"))
+        self._request("disable")
+        return TransitionCallbackReturn.FAILURE
+
+    def on_deactivate(self, state) -> TransitionCallbackReturn:
+        self._stop_motion()
+        return super().on_deactivate(state)
+
+    def on_cleanup(self, state) -> TransitionCallbackReturn:
+        self._release()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state) -> TransitionCallbackReturn:
+        self._stop_motion()
+        self._release()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_error(self, state) -> TransitionCallbackReturn:
+        self._release()
+        return TransitionCallbackReturn.SUCCESS
+
+    def destroy_node(self):
+        self._release()
+        super().destroy_node()
+
+    def _stop_motion(self):
+        """Quick stop (if powered), then disabled; bounded by the quick-stop time."""
+        if self._master is None or not (self._runner and self._runner.running):
+            return
+        self._request("disable")
+        output = self._master.last_output
+        velocity = abs(output.crank_velocity) if output else 0.0
+        deadline = time.monotonic() + velocity / self.values["quick_stop_deceleration"] + 1.0
+        while time.monotonic() < deadline:
+            output = self._master.last_output
+            if output is not None and output.drive_state not in POWERED:
+                return
+            time.sleep(0.005)
+        self.get_logger().error("the drive did not leave Operation enabled / Quick stop in time")
+
+    def _start_cycle(self):
+        self._runner = CyclicRunner(self._cycle, self.values["cycle_period"])
+        self._runner.start()
+
+    def _release(self):
+        if self._runner is not None:
+            self._runner.stop()
+            self._runner = None
+        if self._stack is not None:
+            self._stack.close()
+            self._stack = None
+        self._master = None
+
+    # -- the cycle (cyclic thread) ------------------------------------------------------------------
+    def _cycle(self, now: float):
+        output = self._master.cycle(now, self._gate.evaluate(now, time.time()))
+        self._publish_board_state(output)
+
+    def _publish_board_state(self, output):
+        stamp = self.get_clock().now().to_msg()
+        msg = BoardState()
+        msg.header.stamp = stamp
+        msg.crank_angle = output.crank_angle
+        msg.crank_velocity = output.crank_velocity
+        msg.crank_acceleration = output.crank_acceleration
+        try:
+            board = board_kinematics(self._linkage, output.crank_angle, output.crank_velocity,
+                                     output.crank_acceleration)
+        except ValueError:
+            board = None                      # the linkage cannot close there: leave the board fields 0
+        if board is not None:
+            msg.rocker_angle = board.rocker_angle
+            msg.rocker_velocity = board.rocker_velocity
+            msg.board_angle = board.board_angle
+            msg.board_point_position.x, msg.board_point_position.y = map(float, board.board_point_position)
+            msg.board_point_velocity.x, msg.board_point_velocity.y = map(float, board.board_point_velocity)
+            msg.board_point_acceleration.x, msg.board_point_acceleration.y = map(float, board.board_point_acceleration)
+        msg.measured_torque = output.measured_torque
+        msg.commanded_torque = output.commanded_torque
+        msg.drive_state = int(output.drive_state)
+        msg.fault_flags = output.fault_flags
+        msg.last_emcy_code = output.last_emcy_code
+        msg.inhibit_flags = output.inhibit_flags
+        msg.simulated = self._stack.simulated
+        self._board_publisher.publish(msg)
+        self._cycle_count += 1
+        if self._cycle_count % self.values["joint_state_decimation"] == 0:
+            joint = JointState()
+            joint.header.stamp = stamp
+            joint.name = [names.CRANK_JOINT]
+            joint.position = [output.crank_angle]
+            joint.velocity = [output.crank_velocity]
+            joint.effort = [output.measured_torque]
+            self._joint_publisher.publish(joint)
+
+    # -- subscriptions (executor thread): latest values only --------------------------------------
+    def _on_torque_command(self, msg: TorqueCommand):
+        if self._gate is not None and math.isfinite(msg.torque):
+            self._gate.update_command(msg.torque, time.monotonic(), _seconds(msg.header.stamp))
+
+    def _on_safety_status(self, msg: SafetyStatus):
+        if self._gate is not None:
+            self._gate.update_safety(msg.level, msg.stop_category, msg.sequence, time.monotonic(),
+                                     _seconds(msg.header.stamp))
+
+    def _on_setpoint(self, msg: TherapySetpoint):
+        if self._gate is not None and math.isfinite(msg.crank_angle):
+            self._gate.update_setpoint(msg.crank_angle, time.monotonic(), _seconds(msg.header.stamp))
+
+    # -- services ------------------------------------------------------------------------------
+    def _request(self, kind: str, timeout: float = 1.0) -> tuple[bool, str]:
+        if self._master is None or not (self._runner and self._runner.running):
+            return False, "driver not configured (or its cycle stopped)"
+        try:
+            return self._master.request(kind).result(timeout)
+        except TimeoutError:
+            return False, f"{kind}: no answer from the cyclic loop within {timeout} s"
+
+    def _on_init(self, request, response):
+        response.success, response.message = self._init()
+        return response
+
+    def _init(self) -> tuple[bool, str]:
+        if self._master is None:
+            return False, "driver not configured"
+        output = self._master.last_output
+        if output is not None and output.drive_state in POWERED:
+            return False, "the drive is enabled: halt it first"
+        self._runner.stop()
+        try:
+            self._stack.link.configure()
+        except LinkError as error:
+            self._start_cycle()
+            return False, f"init failed: {error}"
+        self._master = DriveMaster(self._stack.link, self._master.scaling, self._master.supervision,
+                                   self._master.cycle_period)
+        self._start_cycle()
+        return True, "drive reset and configured (NMT reset, SDO), disabled"
+
+    def _on_enable(self, request, response):
+        if self._master is None:
+            response.success, response.message = False, "driver not configured"
+            return response
+        if self._state_id() != 3:                            # lifecycle PRIMARY_STATE_ACTIVE
+            response.success, response.message = False, "driver not active: activate it first"
+            return response
+        response.success, response.message = self._request("enable")
+        return response
+
+    def _on_halt(self, request, response):
+        response.success, response.message = self._request("halt")
+        return response
+
+    def _on_recover(self, request, response):
+        ok, message = self._request("recover")
+        if ok:
+            deadline = time.monotonic() + 0.5
+            while time.monotonic() < deadline:
+                output = self._master.last_output
+                if self._master.faults:
+                    ok, message = False, "recover failed: " + "; ".join(self._master.faults.texts())
+                    break
+                if output is not None and output.drive_state not in (DriveState.FAULT,
+                                                                     DriveState.FAULT_REACTION_ACTIVE):
+                    break
+                time.sleep(0.005)
+            else:
+                ok, message = False, "recover: the drive stays in Fault after the fault reset"
+        response.success, response.message = ok, message
+        return response
+
+    def _state_id(self) -> int:
+        return self._state_machine.current_state[0]
+
+    # -- events and diagnostics --------------------------------------------------------------------
+    def _drain_events(self):
+        if self._master is None:
+            return
+        while not self._master.events.empty():
+            text = self._master.events.get_nowait()
+            self.get_logger().warning(text)
+            self._event(text)
+        if self._runner is not None and self._runner.error is not None:
+            self.get_logger().error(f"the cyclic loop died: {self._runner.error}")
+            self._event(f"driver: the cyclic loop died: {self._runner.error}")
+            self._runner.error = None
+
+    def _event(self, text: str):
+        self._events_publisher.publish(String(data=text))
+
+    def _publish_diagnostics(self):
+        array = DiagnosticArray()
+        array.header.stamp = self.get_clock().now().to_msg()
+        array.status = diagnostics(self)
+        self._diagnostics_publisher.publish(array)
+
+
+def diagnostics(node: DriverNode) -> list[DiagnosticStatus]:
+    """The driver's DiagnosticStatus entries (cycle timing, bus, drive state, fault history)."""
+    def status(name, level, message, values):
+        return DiagnosticStatus(name=f"driver: {name}", hardware_id=names.DRIVER, level=level, message=message,
+                                values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])
+    stack, master, runner = node._stack, node._master, node._runner
+    if stack is None or master is None or runner is None:
+        return [status("drive state", DiagnosticStatus.WARN, "not configured", {})]
+    timing = runner.stats.summary()
+    period = node.values["cycle_period"]
+    now = time.monotonic()
+    link = stack.link
+    since, frames, bits = node._bus_sample
+    elapsed = max(now - since, 1e-6)
+    total_frames = link.frames_sent + link.frames_received
+    frames_per_s, bus_load = (total_frames - frames) / elapsed, (link.bits - bits) / elapsed / node.values["can_bitrate"]
+    node._bus_sample = (now, total_frames, link.bits)
+    output = master.last_output
+    faults = master.faults
+    state_level = DiagnosticStatus.ERROR if faults else (
+        DiagnosticStatus.WARN if stack.fallback_reason else DiagnosticStatus.OK)
+    state_message = (stack.fallback_reason or "") + ("; ".join(faults.texts()) if faults else
+                                                    (output.drive_state.name if output else "no cycle yet"))
+    return [
+        status("cycle timing", DiagnosticStatus.OK if timing["on_time_fraction"] > 0.9 else DiagnosticStatus.WARN,
+               f"work p99 {timing['work_p99'] * 1e6:.0f} us, {timing['on_time_fraction'] * 100:.1f} % on time",
+               dict(period=period, **{k: f"{v:.6g}" for k, v in timing.items()})),
+        status("bus", DiagnosticStatus.OK, f"{frames_per_s:.0f} frames/s, load {bus_load * 100:.1f} %",
+               dict(backend=stack.backend, simulated=stack.simulated, frames_per_s=f"{frames_per_s:.0f}",
+                    bus_load=f"{bus_load:.3f}", frames_sent=link.frames_sent, frames_received=link.frames_received)),
+        status("drive state", state_level, state_message,
+               dict(drive_state=output.drive_state.name if output else "UNKNOWN", intent=master.intent.value,
+                    fault_flags=faults.flags, inhibit_flags=output.inhibit_flags if output else 0,
+                    last_emcy=f"0x{output.last_emcy_code:04X}" if output else "0x0000",
+                    simulated=stack.simulated, fallback=stack.fallback_reason or "")),
+        status("fault history", DiagnosticStatus.OK, f"{len(faults.history)} events",
+               {f"{i}": f"{t:.3f} {what} {name} {text}" for i, (t, what, name, text) in
+                enumerate(list(faults.history)[-10:])}),
+    ]
+
+
+def check_values(v: dict) -> str | None:
+    """Cross-parameter rules; the reason a set of values is refused, or None."""
+    if v["master_node_id"] == v["drive_node_id"]:
+        return f"master_node_id and drive_node_id are both {v['drive_node_id']}: they must differ"
+    if v["over_torque"] < v["max_torque"]:
+        return f"over_torque ({v['over_torque']} N*m) must be >= max_torque ({v['max_torque']} N*m)"
+    per_mille = v["max_torque"] / (v["rated_torque"] * v["gear_ratio"]) * 1000.0
+    if per_mille > 32767:
+        return f"max_torque {v['max_torque']} N*m is {per_mille:.0f} per mille of rated torque, beyond 0x6072's range"
+    if v["stale_fault_cycles"] <= v["stale_hold_cycles"]:
+        return "stale_fault_cycles must be > stale_hold_cycles"
+    if v["rpdo_deadline"] <= 2 * v["cycle_period"]:
+        return f"rpdo_deadline ({v['rpdo_deadline']} s) must exceed two cycle periods"
+    return None
+
+
+def link_settings(v: dict, scaling: DriveScaling) -> LinkSettings:
+    return LinkSettings(drive_node_id=v["drive_node_id"], master_node_id=v["master_node_id"],
+                        cycle_period=v["cycle_period"], drive_heartbeat_period=v["drive_heartbeat_period"],
+                        master_heartbeat_period=v["master_heartbeat_period"],
+                        heartbeat_timeout_factor=v["heartbeat_timeout_factor"], rpdo_deadline=v["rpdo_deadline"],
+                        max_torque_per_mille=round(v["max_torque"] / scaling.crank_torque_per_mille),
+                        quick_stop_deceleration=v["quick_stop_deceleration"],
+                        max_crank_speed_rpm=v["over_speed"] * 60.0 / (2.0 * math.pi))
+
+
+def supervision(v: dict) -> Supervision:
+    return Supervision(max_torque=v["max_torque"], over_torque=v["over_torque"], over_speed=v["over_speed"],
+                       following_window=v["following_window"], following_time=v["following_time"],
+                       stale_hold_cycles=v["stale_hold_cycles"], stale_fault_cycles=v["stale_fault_cycles"],
+                       enable_timeout=v["enable_timeout"],
+                       heartbeat_timeout=v["drive_heartbeat_period"] * v["heartbeat_timeout_factor"])
+
+
+def _seconds(stamp) -> float:
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
+def main(args=None):
+    return run_node(DriverNode, args=args)

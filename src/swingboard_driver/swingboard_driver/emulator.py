@@ -1,0 +1,334 @@
+"""An emulated CiA 402 servo drive on a python-can bus: canopen ``LocalNode`` with the drive's
+EDS plus what LocalNode does not do by itself.
+
+* NMT: reset (sends the boot-up message, then pre-operational), start, stop.
+* TPDO1/TPDO2 on every SYNC; RPDO1 applied at the next SYNC (synchronous PDOs).
+* Heartbeat producer (0x1017) and consumer of the master's heartbeat (0x1016); with 0x6007 = 1
+  a lost master heartbeat faults the drive with EMCY 0x8130 (the motor must not keep moving
+  when the host dies).
+* RPDO deadline (0x1400:5 event timer) and SYNC loss (``sync_loss_cycles`` x 0x1006): fault
+  with EMCY 0x8250 / 0x8700, so the drive never holds the last torque.
+* The drive itself (:class:`DriveModel`): power state machine, CST, quick stop, brake, plant.
+* Fault injection for tests: drop or delay frames, inject an EMCY, stop the heartbeat, patient
+  resistance torque, raw frames.
+
+Deadlines run on the emulator's own clock: if the emulator's supervision thread itself was not
+scheduled (the whole process stalled), that time does not count, because the emulated drive
+stalls with the process it lives in; a master that stalls alone still trips them.
+"""
+from __future__ import annotations
+
+import logging
+import threading
+import time
+
+import can
+import canopen
+
+from . import pdo
+from .cia402 import statusword_for
+from .drive_model import DriveModel, DriveModelConfig
+from .faults import EMCY_HEARTBEAT, EMCY_PDO_LENGTH, EMCY_RPDO_TIMEOUT, EMCY_SYNC_LOST
+from .units import DriveScaling
+
+logger = logging.getLogger(__name__)
+
+from .pdo import NMT_INITIALISING, NMT_OPERATIONAL, NMT_PRE_OPERATIONAL, NMT_STOPPED
+_SUPPORTED_MAPS = {0x1600: pdo.RPDO1_MAP, 0x1A00: pdo.TPDO1_MAP, 0x1A01: pdo.TPDO2_MAP}
+
+
+class EmulatedDrive:
+    """A CiA 402 drive answering on ``bus`` as CANopen node ``node_id``.
+
+    Parameters
+    ----------
+    bus : can.BusABC
+        The drive's own bus handle (e.g. a ``virtual`` bus on the master's channel).
+    node_id : int
+    eds_path : str
+        The drive's EDS (config/eds/swingboard_drive.eds).
+    make_plant : callable
+        ``make_plant(crank_angle, crank_velocity)`` -> plant (see :class:`DriveModel`).
+    scaling : DriveScaling
+        Must match the EDS's 0x608F/0x6091/0x6076.
+    sync_loss_cycles : int
+        SYNC periods without a SYNC before the drive faults (EMCY 0x8700).
+    """
+
+    def __init__(self, bus: can.BusABC, node_id: int, eds_path: str, make_plant, scaling: DriveScaling,
+                 initial_crank_angle: float = 0.0, position_offset: int = 0, sync_loss_cycles: int = 20,
+                 tick: float = 0.002, model_config: DriveModelConfig | None = None):
+        self.bus = bus
+        self.node_id = node_id
+        self.sync_loss_cycles = sync_loss_cycles
+        self.tick = tick
+        self.network = canopen.Network(bus)
+        self.node = canopen.LocalNode(node_id, eds_path)
+        self.network.add_node(self.node)
+        # This emulator runs NMT and the heartbeat itself (LocalNode's NmtSlave sends no boot-up
+        # on reset and starts an unsupervised periodic task on 0x1017 writes).
+        self.network.unsubscribe(pdo.NMT_COB_ID, self.node.nmt.on_command)
+        self.node._write_callbacks.remove(self.node.nmt.on_write)
+        self.node.add_write_callback(self._on_write)
+        self.node.add_read_callback(self._on_read)
+        self.network.subscribe(pdo.NMT_COB_ID, self._on_nmt)
+        self.network.subscribe(pdo.SYNC_COB_ID, self._on_sync)
+        self._make_plant = make_plant
+        self._scaling = scaling
+        self._initial_crank_angle = initial_crank_angle
+        self._position_offset = position_offset
+        self._model_config = model_config
+        self.model = self._new_model()
+        self.nmt_state = NMT_INITIALISING
+        self._lock = threading.RLock()
+        self._rpdo_cob_id = pdo.RPDO1_BASE + node_id
+        self._tpdo_cob_ids: list[int | None] = []
+        self._master_heartbeat_cob: int | None = None
+        self._last = {}                 # "sync" / "rpdo" / "master_heartbeat" / "heartbeat_sent" -> time
+        self._sync_count = 0
+        self._last_step: float | None = None       # when the model last advanced
+        self._delayed: list[tuple[float, int, bytes]] = []
+        self._running = False
+        self._thread: threading.Thread | None = None
+        # Fault injection (tests): COB-IDs to drop on reception / transmission, delays, heartbeat.
+        self.drop_rx: set[int] = set()
+        self.drop_tx: set[int] = set()
+        self.delay_tx: dict[int, float] = {}
+        self.heartbeat_enabled = True
+        self.frames_sent = 0
+
+    # -- lifecycle --------------------------------------------------------------------------
+    def start(self):
+        """Connect, power up (boot-up message, pre-operational) and start supervision."""
+        self.network.connect()
+        self._running = True
+        self._boot()
+        self._thread = threading.Thread(target=self._supervise, name="emulated-drive", daemon=True)
+        self._thread.start()
+
+    def stop(self):
+        self._running = False
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
+        self.network.disconnect()
+
+    # -- fault injection ----------------------------------------------------------------------
+    def inject_emcy(self, error_code: int, persistent: bool = False):
+        """Fault the drive with ``error_code`` and send the EMCY (as a real drive fault would)."""
+        with self._lock:
+            self.model.raise_fault(error_code, persistent)
+            self._send_emcy(error_code)
+
+    def clear_fault_cause(self):
+        with self._lock:
+            self.model.clear_fault_cause()
+
+    def set_patient_torque(self, torque: float):
+        """External torque at the crank, N*m (patient resistance; + = counter-clockwise)."""
+        self.model.external_torque = torque
+
+    def send_raw(self, can_id: int, data: bytes):
+        self._send(can_id, bytes(data))
+
+    # -- NMT ----------------------------------------------------------------------------------
+    def _new_model(self) -> DriveModel:
+        return DriveModel(self._make_plant, self._scaling, self._model_config or DriveModelConfig(),
+                          self._initial_crank_angle, self._position_offset)
+
+    def _boot(self):
+        with self._lock:
+            self.nmt_state = NMT_INITIALISING
+            self._last.clear()
+            self._last_step = None
+            self._load_settings()
+            self._send(pdo.HEARTBEAT_BASE + self.node_id, b"\x00")
+            self.nmt_state = NMT_PRE_OPERATIONAL
+
+    def _on_nmt(self, can_id, data, timestamp):
+        if len(data) != 2 or data[1] not in (0, self.node_id):
+            return
+        command = data[0]
+        with self._lock:
+            if command in (0x81, 0x82):                  # reset node / reset communication
+                if command == 0x81:
+                    self.node.data_store.clear()
+                    angle = self.model.crank_angle
+                    self.model = self._new_model()
+                    self.model._held_angle = angle       # a reset does not move the crank
+                self._boot()
+            elif command == 0x01:
+                self._go_operational()
+            elif command == 0x02:
+                self.nmt_state = NMT_STOPPED
+            elif command == 0x80:
+                self.nmt_state = NMT_PRE_OPERATIONAL
+
+    def _go_operational(self):
+        for index, expected in _SUPPORTED_MAPS.items():
+            count = self.node.sdo[index][0].raw
+            entries = tuple(self.node.sdo[index][i].raw for i in range(1, count + 1))
+            if entries != tuple(pdo.mapping_entry(*e) for e in expected):
+                logger.error("unsupported PDO mapping in 0x%04X: %s", index, [hex(e) for e in entries])
+                self._send_emcy(EMCY_PDO_LENGTH)
+                return
+        self._rpdo_cob_id = self.node.sdo[0x1400][1].raw & 0x7FF
+        self._tpdo_cob_ids = []
+        for com in (0x1800, 0x1801):
+            cob = self.node.sdo[com][1].raw
+            self._tpdo_cob_ids.append(None if cob & 0x80000000 else cob & 0x7FF)
+        self.network.subscribe(self._rpdo_cob_id, self._on_rpdo)
+        self.nmt_state = NMT_OPERATIONAL
+
+    # -- object dictionary hooks --------------------------------------------------------------
+    def _on_read(self, index, subindex, od):
+        live = {0x603F: lambda: self.model.error_code, 0x1001: lambda: self.model.error_register,
+                0x6041: lambda: statusword_for(self.model.state), 0x6061: lambda: self.model.config.mode_of_operation}
+        return live[index]() if index in live else None
+
+    def _on_write(self, index, subindex, od, data):
+        value = od.decode_raw(data)
+        config = self.model.config
+        if index == 0x6072:
+            config.max_torque_per_mille = value
+        elif index == 0x6085:
+            config.quick_stop_deceleration = float(value)
+        elif index == 0x6060:
+            config.mode_of_operation = value
+        elif index == 0x1016 and subindex == 1:
+            master_id = (value >> 16) & 0x7F
+            if self._master_heartbeat_cob is not None:
+                self.network.unsubscribe(self._master_heartbeat_cob, self._on_master_heartbeat)
+            self._master_heartbeat_cob = pdo.HEARTBEAT_BASE + master_id if value & 0xFFFF else None
+            if self._master_heartbeat_cob is not None:
+                self.network.subscribe(self._master_heartbeat_cob, self._on_master_heartbeat)
+        self._settings[(index, subindex)] = value
+
+    def _load_settings(self):
+        """Cache the objects the cyclic path and supervision read (no SDO lookups per frame)."""
+        self._settings = {key: (self.node.sdo[key[0]][key[1]].raw if key[1] else self.node.sdo[key[0]].raw)
+                          for key in ((0x1006, 0), (0x1016, 1), (0x1017, 0), (0x1400, 5), (0x6007, 0))}
+
+    def _od(self, index, subindex=0) -> int:
+        return self._settings[(index, subindex)]
+
+    # -- cyclic -------------------------------------------------------------------------------
+    def _on_sync(self, can_id, data, timestamp):
+        if pdo.SYNC_COB_ID in self.drop_rx or self.nmt_state != NMT_OPERATIONAL:
+            return
+        with self._lock:
+            now = time.monotonic()
+            self._last["sync"] = now
+            self._last_step = now
+            self._sync_count += 1
+            tpdo1, tpdo2 = self.model.sync(self._sync_period())
+            for cob, payload in zip(self._tpdo_cob_ids, (pdo.pack_tpdo1(tpdo1), pdo.pack_tpdo2(tpdo2))):
+                if cob is not None:
+                    self._send(cob, payload)
+
+    def _sync_period(self) -> float:
+        return self._od(0x1006) * 1e-6 or 0.001
+
+    def _free_run(self, now: float):
+        """Without SYNC the drive and the bed still move on the drive's own clock (holding the
+        last torque until a deadline faults the drive): advance the model, send no TPDOs."""
+        period = self._sync_period()
+        if self._last_step is not None and now - self._last_step > 3 * period:
+            self.model.sync(now - self._last_step)
+            self._last_step = now
+
+    def _on_rpdo(self, can_id, data, timestamp):
+        if can_id in self.drop_rx or self.nmt_state != NMT_OPERATIONAL:
+            return
+        with self._lock:
+            try:
+                controlword, torque = pdo.unpack_rpdo1(bytes(data))
+            except pdo.FrameError:
+                self.model.raise_fault(EMCY_PDO_LENGTH)
+                self._send_emcy(EMCY_PDO_LENGTH)
+                return
+            self._last["rpdo"] = time.monotonic()
+            self.model.write_rpdo(controlword, torque)
+            if self.model.fault_cause_present and self.model.error_code == EMCY_RPDO_TIMEOUT:
+                self.model.clear_fault_cause()
+
+    def _on_master_heartbeat(self, can_id, data, timestamp):
+        if can_id in self.drop_rx:
+            return
+        with self._lock:
+            self._last["master_heartbeat"] = time.monotonic()
+            if self.model.error_code == EMCY_HEARTBEAT:
+                self.model.clear_fault_cause()
+
+    # -- supervision thread ---------------------------------------------------------------------
+    def _supervise(self):
+        previous = time.monotonic()
+        while self._running:
+            time.sleep(self.tick)
+            now = time.monotonic()
+            stalled = now - previous - self.tick
+            previous = now
+            with self._lock:
+                if stalled > 5 * self.tick:               # the emulator itself did not run
+                    for key in ("sync", "rpdo", "master_heartbeat"):
+                        if key in self._last:
+                            self._last[key] += stalled
+                    if self._last_step is not None:
+                        self._last_step += stalled
+                try:
+                    self._send_due(now)
+                    if self.nmt_state == NMT_OPERATIONAL:
+                        self._check_deadlines(now)
+                        self._free_run(now)
+                except can.CanError as error:
+                    logger.warning("emulated drive: send failed: %s", error)
+
+    def _send_due(self, now: float):
+        period = self._od(0x1017) * 1e-3
+        if period and self.heartbeat_enabled and now - self._last.get("heartbeat_sent", 0.0) >= period:
+            self._last["heartbeat_sent"] = now
+            self._send(pdo.HEARTBEAT_BASE + self.node_id, bytes([self.nmt_state]))
+        due = [item for item in self._delayed if item[0] <= now]
+        self._delayed = [item for item in self._delayed if item[0] > now]
+        for _, can_id, data in due:
+            self._transmit(can_id, data)
+
+    def _check_deadlines(self, now: float):
+        model = self.model
+        consumer = self._od(0x1016, 1) & 0xFFFF
+        last_heartbeat = self._last.get("master_heartbeat")
+        if consumer and last_heartbeat is not None and now - last_heartbeat > consumer * 1e-3:
+            self._last.pop("master_heartbeat")            # monitoring restarts on the next heartbeat
+            if self._od(0x6007) == 1:
+                self._fault(EMCY_HEARTBEAT)
+        deadline = self._od(0x1400, 5)
+        last_rpdo = self._last.get("rpdo")
+        if deadline and last_rpdo is not None and now - last_rpdo > deadline * 1e-3:
+            self._last.pop("rpdo")
+            self._fault(EMCY_RPDO_TIMEOUT)
+        period = self._od(0x1006) * 1e-6
+        last_sync = self._last.get("sync")
+        if period and last_sync is not None and now - last_sync > self.sync_loss_cycles * period:
+            self._last.pop("sync")
+            self._fault(EMCY_SYNC_LOST)
+            model.clear_fault_cause()
+
+    def _fault(self, code: int):
+        logger.warning("emulated drive: fault 0x%04X", code)
+        self.model.raise_fault(code, persistent=code in (EMCY_HEARTBEAT, EMCY_RPDO_TIMEOUT))
+        self._send_emcy(code)
+
+    def _send_emcy(self, code: int):
+        self._send(pdo.EMCY_BASE + self.node_id, pdo.pack_emcy(code, self.model.error_register or 0x01))
+
+    def _send(self, can_id: int, data: bytes):
+        if can_id in self.drop_tx:
+            return
+        delay = self.delay_tx.get(can_id)
+        if delay:
+            self._delayed.append((time.monotonic() + delay, can_id, data))
+            return
+        self._transmit(can_id, data)
+
+    def _transmit(self, can_id: int, data: bytes):
+        self.bus.send(can.Message(arbitration_id=can_id, data=data, is_extended_id=False))
+        self.frames_sent += 1

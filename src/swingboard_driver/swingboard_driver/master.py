@@ -1,0 +1,367 @@
+"""The CiA 402 master's cycle: read the drive's feedback, supervise, step the power state
+machine toward the target, apply the torque (or not), and send - without ever blocking.
+
+One :meth:`DriveMaster.cycle` per SYNC period, called by the cyclic thread. Requests from other
+threads (enable, halt, recover) are queued and answered through futures. Every fault latches
+with its code and text; the reaction (zero torque with the power stage off, or a quick stop)
+follows at once; only :meth:`request_recover` clears it, and only once its cause is gone.
+"""
+from __future__ import annotations
+
+import concurrent.futures
+import enum
+import math
+import queue
+from dataclasses import dataclass, field
+
+import can
+
+from .cia402 import MODE_CYCLIC_SYNCHRONOUS_TORQUE, DriveState, PowerStateMachine, Target, state_from_statusword
+from .faults import (EMCY_HEARTBEAT, EMCY_RPDO_TIMEOUT, EMCY_SYNC_LOST, Fault, FaultLatch, Reaction,
+                     describe_emcy)
+from .pdo import NMT_OPERATIONAL
+from .units import DriveScaling, PositionUnwrapper
+
+INHIBIT_COMMAND_STALE = 1
+INHIBIT_SAFETY_NOT_OK = 2
+INHIBIT_NOT_ENABLED = 4
+
+POWERED = (DriveState.OPERATION_ENABLED, DriveState.QUICK_STOP_ACTIVE)
+# A cycle later than this many periods means this master itself was not scheduled (host stall).
+# The drive's heartbeat is judged only over time the master was running to watch it; a stall long
+# enough to matter trips the drive's own RPDO deadline, which the master latches from its EMCY.
+STALL_CYCLES = 10
+
+
+@dataclass(frozen=True)
+class Supervision:
+    """Limits the master supervises (SI at the crank).
+
+    Attributes
+    ----------
+    max_torque : float
+        N*m, commands are clamped to +-max_torque.
+    over_torque : float
+        N*m, |measured torque| above this latches OVER_TORQUE.
+    over_speed : float
+        rad/s, |crank velocity| above this latches OVER_SPEED.
+    following_window : float
+        rad, |setpoint - measured| crank angle allowed ...
+    following_time : float
+        s, ... for at most this long while torque is given.
+    stale_hold_cycles : int
+        Cycles without fresh TPDOs during which the last feedback and command are held.
+    stale_fault_cycles : int
+        Cycles without fresh TPDOs before STALE_FEEDBACK latches (torque is zero before).
+    enable_timeout : float
+        s, from the start of the walk to Operation enabled.
+    heartbeat_timeout : float
+        s without the drive's heartbeat before DRIVE_HEARTBEAT_LOST latches.
+    acceleration_cutoff : float
+        Hz, low-pass of the crank acceleration estimated from the velocity.
+    """
+
+    max_torque: float = 40.0
+    over_torque: float = 44.0
+    over_speed: float = 2.5
+    following_window: float = 0.2
+    following_time: float = 0.1
+    stale_hold_cycles: int = 2
+    stale_fault_cycles: int = 10
+    enable_timeout: float = 1.0
+    heartbeat_timeout: float = 0.15
+    acceleration_cutoff: float = 30.0
+
+
+@dataclass
+class CycleInput:
+    """What the ROS side wants this cycle (already judged fresh or not by the command gate)."""
+
+    torque: float = 0.0                  # N*m at the crank requested
+    torque_allowed: bool = False         # fresh command and fresh OK/WARN safety status
+    inhibit_flags: int = INHIBIT_SAFETY_NOT_OK
+    stop_category: int | None = 0        # None = no stop; 0 = torque off now; 1 = quick stop
+    setpoint_crank_angle: float | None = None   # rad, fresh reference for the following window
+
+
+@dataclass
+class CycleOutput:
+    now: float
+    drive_state: DriveState
+    crank_angle: float
+    crank_velocity: float
+    crank_acceleration: float
+    measured_torque: float
+    commanded_torque: float
+    fault_flags: int
+    inhibit_flags: int
+    last_emcy_code: int
+    feedback_fresh: bool
+    stale_cycles: int
+    controlword: int
+    statusword: int
+    has_feedback: bool
+
+
+class Intent(enum.Enum):
+    DISABLED = "disabled"
+    ENABLED = "enabled"
+    STOPPING = "stopping"        # quick stop, then disabled
+
+
+@dataclass
+class _Request:
+    kind: str
+    future: concurrent.futures.Future = field(default_factory=concurrent.futures.Future)
+
+
+class DriveMaster:
+    """Cycle logic over a link (:class:`~swingboard_driver.can_link.CanOpenLink` or the plant link)."""
+
+    def __init__(self, link, scaling: DriveScaling, supervision: Supervision, cycle_period: float):
+        self.link = link
+        self.scaling = scaling
+        self.supervision = supervision
+        self.cycle_period = cycle_period
+        self.faults = FaultLatch()
+        self.events: queue.SimpleQueue = queue.SimpleQueue()   # (text) for logs / /swingboard/events
+        self.intent = Intent.DISABLED
+        self._psm = PowerStateMachine()
+        self._requests: queue.SimpleQueue = queue.SimpleQueue()
+        self._unwrapper = PositionUnwrapper()
+        self._state = DriveState.UNKNOWN
+        self._statusword = 0
+        self._mode_display = 0
+        self._error_code = 0
+        self._crank_angle = 0.0
+        self._crank_velocity = 0.0
+        self._crank_acceleration = 0.0
+        self._measured_torque = 0.0
+        self._has_feedback = False
+        self._stale_cycles = 0
+        self._cycles = 0
+        self._last_emcy = 0
+        self._last_send_error_cycle: int | None = None
+        self._following_since: float | None = None
+        self._following_error = 0.0
+        self._enable_started: float | None = None
+        self._reset_check_cycle: int | None = None
+        self._last_cycle: float | None = None
+        self._resumed_at = 0.0
+        self.last_output: CycleOutput | None = None
+
+    # -- requests from other threads --------------------------------------------------------------
+    def request(self, kind: str) -> concurrent.futures.Future:
+        """Queue "enable", "disable" (controlled stop), "halt" (quick stop) or "recover".
+
+        The future resolves to (success, message) within a cycle or two.
+        """
+        request = _Request(kind)
+        self._requests.put(request)
+        return request.future
+
+    # -- the cycle --------------------------------------------------------------------------------
+    def cycle(self, now: float, inputs: CycleInput) -> CycleOutput:
+        self._cycles += 1
+        if self._last_cycle is None or now - self._last_cycle > STALL_CYCLES * self.cycle_period:
+            self._resumed_at = now        # this master was not running: time it did not watch
+        self._last_cycle = now
+        self._read(now)
+        self._supervise(now, inputs)
+        while not self._requests.empty():
+            request = self._requests.get_nowait()
+            request.future.set_result(self._handle(request.kind, now))
+        target = self._target(inputs)
+        self._track_enable(now, target)
+        controlword = self._psm.step(self._state, target)
+        torque = 0.0
+        inhibit = inputs.inhibit_flags
+        if self._state != DriveState.OPERATION_ENABLED or target != Target.OPERATION_ENABLED:
+            inhibit |= INHIBIT_NOT_ENABLED
+        if (not inhibit and inputs.torque_allowed and not self.faults
+                and self._stale_cycles <= self.supervision.stale_hold_cycles):
+            limit = self.supervision.max_torque
+            torque = max(-limit, min(limit, inputs.torque))
+        raw_torque = self.scaling.torque_per_mille(torque)
+        try:
+            self.link.exchange(controlword, raw_torque, now)
+        except can.CanError as error:
+            self._last_send_error_cycle = self._cycles
+            self._latch(Fault.BUS_ERROR, f"send failed: {error}", now)
+            torque = 0.0
+        output = CycleOutput(now, self._state, self._crank_angle, self._crank_velocity, self._crank_acceleration,
+                             self._measured_torque, self.scaling.crank_torque(raw_torque) if torque else 0.0,
+                             self.faults.flags, inhibit, self._last_emcy, self._stale_cycles == 0,
+                             self._stale_cycles, controlword, self._statusword, self._has_feedback)
+        self.last_output = output
+        return output
+
+    # -- feedback ---------------------------------------------------------------------------------
+    def _read(self, now: float):
+        for event in self.link.take_events():
+            if event[0] == "emcy":
+                self._on_emcy(event[1], event[2], now)
+            elif event[0] == "malformed":
+                self._latch(Fault.BUS_ERROR, event[1], now)
+            elif event[0] == "bootup":
+                self._latch(Fault.DRIVE_HEARTBEAT_LOST, "drive sent a boot-up message while operational (reset)", now)
+        feedback = self.link.take_feedback()
+        if feedback is None:
+            if self._cycles > 1:
+                self._stale_cycles += 1
+            return
+        self._stale_cycles = 0
+        tpdo1, tpdo2 = feedback.tpdo1, feedback.tpdo2
+        self._statusword = tpdo1.statusword
+        self._state = state_from_statusword(tpdo1.statusword)
+        self._mode_display = tpdo2.mode_display
+        self._error_code = tpdo2.error_code
+        velocity = self.scaling.crank_velocity(tpdo2.velocity)
+        if self._has_feedback:
+            alpha = 1.0 - math.exp(-2.0 * math.pi * self.supervision.acceleration_cutoff * self.cycle_period)
+            derivative = (velocity - self._crank_velocity) / self.cycle_period
+            self._crank_acceleration += alpha * (derivative - self._crank_acceleration)
+        self._crank_velocity = velocity
+        self._crank_angle = self.scaling.crank_angle(self._unwrapper.update(tpdo1.position))
+        self._measured_torque = self.scaling.crank_torque(tpdo1.torque)
+        self._has_feedback = True
+
+    def _on_emcy(self, code: int, register: int, now: float):
+        self._last_emcy = code
+        text = f"EMCY 0x{code:04X} ({describe_emcy(code)}), error register 0x{register:02X}"
+        self._latch(Fault.EMCY, text, now)
+        if code == EMCY_HEARTBEAT:
+            self._latch(Fault.MASTER_HEARTBEAT_LOST, "the drive lost the master's heartbeat (EMCY 0x8130)", now)
+        elif code in (EMCY_RPDO_TIMEOUT, EMCY_SYNC_LOST):
+            self._latch(Fault.SYNC_LOST, f"the drive missed RPDO/SYNC ({text})", now)
+
+    # -- supervision ------------------------------------------------------------------------------
+    def _supervise(self, now: float, inputs: CycleInput):
+        s = self.supervision
+        if self._stale_cycles >= s.stale_fault_cycles:
+            self._latch(Fault.STALE_FEEDBACK, f"no TPDOs for {self._stale_cycles} cycles "
+                        f"(limit {s.stale_fault_cycles})", now)
+        age = self._heartbeat_age(now)
+        if age > s.heartbeat_timeout:
+            self._latch(Fault.DRIVE_HEARTBEAT_LOST, f"no drive heartbeat for {age:.3f} s "
+                        f"(limit {s.heartbeat_timeout:.3f} s)", now)
+        elif self.link.drive_nmt_state != NMT_OPERATIONAL:
+            self._latch(Fault.DRIVE_HEARTBEAT_LOST, f"drive heartbeat reports NMT state {self.link.drive_nmt_state}, "
+                        "not OPERATIONAL", now)
+        if self._reset_check_cycle is not None and self._cycles >= self._reset_check_cycle:
+            self._reset_check_cycle = None
+        if (self._state in (DriveState.FAULT, DriveState.FAULT_REACTION_ACTIVE) and self._stale_cycles == 0
+                and not self._psm.fault_reset_pending and self._reset_check_cycle is None):
+            self._latch(Fault.DRIVE_FAULT, f"drive in {self._state.name} (0x603F = 0x{self._error_code:04X}, "
+                        f"{describe_emcy(self._error_code)})", now)
+        if self._stale_cycles or not self._has_feedback:
+            return                                           # never judge motion on stale data
+        if abs(self._crank_velocity) > s.over_speed:
+            self._latch(Fault.OVER_SPEED, f"crank velocity {self._crank_velocity:.3f} rad/s "
+                        f"beyond {s.over_speed:.3f} rad/s", now)
+        if abs(self._measured_torque) > s.over_torque:
+            self._latch(Fault.OVER_TORQUE, f"measured torque {self._measured_torque:.2f} N*m "
+                        f"beyond {s.over_torque:.2f} N*m", now)
+        self._supervise_following(now, inputs)
+
+    def _heartbeat_age(self, now: float) -> float:
+        return min(self.link.drive_heartbeat_age(now), now - self._resumed_at)
+
+    def _supervise_following(self, now: float, inputs: CycleInput):
+        s = self.supervision
+        tracking = (inputs.setpoint_crank_angle is not None and inputs.torque_allowed
+                    and self._state == DriveState.OPERATION_ENABLED)
+        self._following_error = (inputs.setpoint_crank_angle - self._crank_angle) if tracking else 0.0
+        if not tracking or abs(self._following_error) <= s.following_window:
+            self._following_since = None
+            return
+        if self._following_since is None:
+            self._following_since = now
+        if now - self._following_since >= s.following_time:
+            self._latch(Fault.FOLLOWING_ERROR, f"following error {self._following_error:.3f} rad beyond "
+                        f"{s.following_window:.3f} rad for {now - self._following_since:.3f} s", now)
+
+    def _latch(self, fault: Fault, text: str, now: float):
+        if self.faults.latch(fault, text, now):
+            self.events.put(f"driver fault {fault.name.lower()}: {text}")
+
+    def _cause_present(self, fault: Fault, now: float) -> str | None:
+        """Why ``fault`` cannot be cleared yet, or None."""
+        s = self.supervision
+        if fault == Fault.DRIVE_HEARTBEAT_LOST and (self._heartbeat_age(now) > s.heartbeat_timeout
+                                                    or self.link.drive_nmt_state != NMT_OPERATIONAL):
+            return "the drive's heartbeat is still missing or not OPERATIONAL"
+        if fault == Fault.MASTER_HEARTBEAT_LOST and not getattr(self.link, "heartbeat_enabled", True):
+            return "the master's heartbeat is not being sent"
+        if fault == Fault.BUS_ERROR and self._last_send_error_cycle is not None \
+                and self._cycles - self._last_send_error_cycle < 10:
+            return "sending on the bus still fails"
+        if fault == Fault.STALE_FEEDBACK and self._stale_cycles > 0:
+            return "TPDOs still missing"
+        if fault == Fault.OVER_SPEED and abs(self._crank_velocity) > s.over_speed:
+            return f"crank velocity {self._crank_velocity:.3f} rad/s still beyond the limit"
+        if fault == Fault.OVER_TORQUE and abs(self._measured_torque) > s.over_torque:
+            return f"measured torque {self._measured_torque:.2f} N*m still beyond the limit"
+        if fault == Fault.FOLLOWING_ERROR and abs(self._following_error) > s.following_window:
+            return f"following error {self._following_error:.3f} rad still beyond the window"
+        return None
+
+    # -- requests and targets -----------------------------------------------------------------------
+    def _handle(self, kind: str, now: float) -> tuple[bool, str]:
+        if kind == "enable":
+            if self.faults:
+                return False, "faults latched, recover first: " + "; ".join(self.faults.texts())
+            self.intent = Intent.ENABLED
+            self._enable_started = None
+            return True, "enabling: walking to Operation enabled"
+        if kind in ("disable", "halt"):
+            self.intent = Intent.STOPPING if self._state in POWERED else Intent.DISABLED
+            return True, "quick stop, then disabled" if self.intent == Intent.STOPPING else "disabled"
+        if kind == "recover":
+            causes = [f"{fault.name.lower()}: {cause}" for fault in list(self.faults.active)
+                      if (cause := self._cause_present(fault, now))]
+            if causes:
+                return False, "cause still present: " + "; ".join(causes)
+            cleared = ", ".join(fault.name.lower() for fault in self.faults.active) or "nothing"
+            for fault in list(self.faults.active):
+                self.faults.clear(fault, now)
+            self._last_emcy = 0
+            self.intent = Intent.DISABLED                     # never re-enable by itself
+            if self._state in (DriveState.FAULT, DriveState.FAULT_REACTION_ACTIVE):
+                self._psm.request_fault_reset()
+                self._reset_check_cycle = self._cycles + self._psm.reset_pulse_cycles + 5
+            self.events.put(f"driver recovered (cleared {cleared})")
+            return True, f"cleared {cleared}; drive disabled, call enable to give torque"
+        return False, f"unknown request {kind!r}"
+
+    def _target(self, inputs: CycleInput) -> Target:
+        powered = self._state in POWERED
+        if self.faults:
+            quick = self.faults.reaction() == Reaction.QUICK_STOP and powered
+            return Target.QUICK_STOP if quick else Target.SWITCH_ON_DISABLED
+        if self.intent == Intent.STOPPING:
+            if powered:
+                return Target.QUICK_STOP
+            self.intent = Intent.DISABLED
+        if self.intent == Intent.DISABLED:
+            return Target.SWITCH_ON_DISABLED
+        if inputs.stop_category == 1:
+            return Target.QUICK_STOP if powered else Target.SWITCHED_ON
+        if (inputs.stop_category is not None or inputs.inhibit_flags & INHIBIT_SAFETY_NOT_OK
+                or self._mode_display != MODE_CYCLIC_SYNCHRONOUS_TORQUE):
+            return Target.SWITCHED_ON                      # power stage off, brake holds
+        return Target.OPERATION_ENABLED
+
+    def _track_enable(self, now: float, target: Target):
+        if target != Target.OPERATION_ENABLED or self._state == DriveState.OPERATION_ENABLED:
+            self._enable_started = None
+            return
+        if self._enable_started is None:
+            self._enable_started = now
+        elif now - self._enable_started > self.supervision.enable_timeout:
+            self._latch(Fault.ENABLE_TIMEOUT, f"drive not in Operation enabled after {now - self._enable_started:.3f} s "
+                        f"(limit {self.supervision.enable_timeout:.3f} s), stuck in {self._state.name}", now)
+
+    @property
+    def drive_state(self) -> DriveState:
+        return self._state

@@ -1,0 +1,113 @@
+"""The cyclic PDO layout of the bed's drive and its packing (struct, little-endian as CANopen).
+
+RPDO1 (master -> drive, 4 bytes): controlword 0x6040 (UINT16), target torque 0x6071 (INT16).
+TPDO1 (drive -> master, 8 bytes): statusword 0x6041 (UINT16), position actual 0x6064 (INT32),
+    torque actual 0x6077 (INT16).
+TPDO2 (drive -> master, 7 bytes): velocity actual 0x606C (INT32), error code 0x603F (UINT16),
+    modes of operation display 0x6061 (INT8). In CST the drive does not know the reference, so
+    its following error 0x60F4 says nothing; the error code and mode display are what the master
+    needs every cycle (fault cause without an SDO, and "never enable before the mode is CST").
+
+All PDOs are synchronous (transmission type 1): the drive applies RPDO1 and samples TPDOs on
+SYNC. A frame of the wrong length is malformed: :class:`FrameError`, never integrated.
+"""
+from __future__ import annotations
+
+import struct
+from dataclasses import dataclass
+
+SYNC_COB_ID = 0x80
+EMCY_BASE = 0x80
+RPDO1_BASE = 0x200
+TPDO1_BASE = 0x180
+TPDO2_BASE = 0x280
+HEARTBEAT_BASE = 0x700
+NMT_COB_ID = 0x000
+
+# NMT states as the heartbeat reports them.
+NMT_INITIALISING, NMT_STOPPED, NMT_OPERATIONAL, NMT_PRE_OPERATIONAL = 0, 4, 5, 127
+
+# (index, subindex, bits) per mapped object, in frame order.
+RPDO1_MAP = ((0x6040, 0, 16), (0x6071, 0, 16))
+TPDO1_MAP = ((0x6041, 0, 16), (0x6064, 0, 32), (0x6077, 0, 16))
+TPDO2_MAP = ((0x606C, 0, 32), (0x603F, 0, 16), (0x6061, 0, 8))
+
+_RPDO1 = struct.Struct("<Hh")
+_TPDO1 = struct.Struct("<Hih")
+_TPDO2 = struct.Struct("<iHb")
+_EMCY = struct.Struct("<HB5s")
+
+
+class FrameError(ValueError):
+    """A CAN frame that does not match its expected layout (wrong length)."""
+
+
+def mapping_entry(index: int, subindex: int, bits: int) -> int:
+    """The UINT32 PDO mapping entry (0x16xx/0x1Axx sub-entries) of one object."""
+    return index << 16 | subindex << 8 | bits
+
+
+@dataclass(frozen=True)
+class Tpdo1:
+    statusword: int
+    position: int        # increments, raw INT32 (wraps)
+    torque: int          # per mille of rated torque
+
+
+@dataclass(frozen=True)
+class Tpdo2:
+    velocity: int        # increments/s
+    error_code: int      # 0x603F
+    mode_display: int    # 0x6061
+
+
+def pack_rpdo1(controlword: int, target_torque: int) -> bytes:
+    """RPDO1 payload; raises struct.error on out-of-range values (never silently wraps)."""
+    return _RPDO1.pack(controlword, target_torque)
+
+
+def unpack_rpdo1(data: bytes) -> tuple[int, int]:
+    """(controlword, target torque per mille) of an RPDO1 payload."""
+    _check_length("RPDO1", data, _RPDO1.size)
+    return _RPDO1.unpack(data)
+
+
+def pack_tpdo1(value: Tpdo1) -> bytes:
+    return _TPDO1.pack(value.statusword, value.position, value.torque)
+
+
+def unpack_tpdo1(data: bytes) -> Tpdo1:
+    _check_length("TPDO1", data, _TPDO1.size)
+    return Tpdo1(*_TPDO1.unpack(data))
+
+
+def pack_tpdo2(value: Tpdo2) -> bytes:
+    return _TPDO2.pack(value.velocity, value.error_code, value.mode_display)
+
+
+def unpack_tpdo2(data: bytes) -> Tpdo2:
+    _check_length("TPDO2", data, _TPDO2.size)
+    return Tpdo2(*_TPDO2.unpack(data))
+
+
+def pack_emcy(error_code: int, error_register: int, manufacturer: bytes = b"") -> bytes:
+    """CiA 301 EMCY payload: error code, error register, 5 manufacturer bytes."""
+    return _EMCY.pack(error_code, error_register, manufacturer[:5].ljust(5, b"\0"))
+
+
+def unpack_emcy(data: bytes) -> tuple[int, int]:
+    """(error code, error register) of an EMCY payload."""
+    _check_length("EMCY", data, _EMCY.size)
+    code, register, _ = _EMCY.unpack(data)
+    return code, register
+
+
+def _check_length(name: str, data: bytes, expected: int):
+    if len(data) != expected:
+        raise FrameError(f"malformed {name}: {len(data)} bytes, expected {expected}")
+
+
+def frame_bits(dlc: int) -> int:
+    """Bits on the wire of a standard-ID data frame, worst-case bit stuffing (for bus load)."""
+    unstuffed = 47 + 8 * dlc
+    return unstuffed + (34 + 8 * dlc - 1) // 4

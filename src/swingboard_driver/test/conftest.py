@@ -1,0 +1,98 @@
+"""Fixtures of the driver tests: the real master over a python-can virtual bus to the emulated
+drive (swingboard_dynamics.Plant), cycled by the real cyclic thread."""
+from __future__ import annotations
+
+import pathlib
+import time
+from dataclasses import replace
+
+import pytest
+
+from swingboard_driver.backends import BackendOptions, dynamics_plant_factory, open_stack
+from swingboard_driver.can_link import LinkSettings
+from swingboard_driver.cia402 import DriveState
+from swingboard_driver.cyclic import CyclicRunner
+from swingboard_driver.master import CycleInput, DriveMaster, Supervision
+from swingboard_driver.units import DriveScaling
+
+REPO = pathlib.Path(__file__).resolve().parents[3]
+EDS = str(REPO / "config" / "eds" / "swingboard_drive.eds")
+SCALING = DriveScaling(131072, 10.0, 1.27)
+
+
+def wait_for(predicate, timeout=2.0, step=0.002):
+    """Poll ``predicate`` until true or ``timeout`` s (a liveness bound, not a timing assertion)."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(step)
+    return bool(predicate())
+
+
+class SimBed:
+    """Master + emulated drive over sim_can (or the plant backend), with test-controlled inputs."""
+
+    def __init__(self, backend="sim_can", supervision=None, settings=None, initial_crank_angle=0.0):
+        self.make_plant = dynamics_plant_factory("", -1.0, 0.0)
+        self.dynamics = self.make_plant.dynamics
+        self.settings = settings or LinkSettings(max_torque_per_mille=SCALING.torque_per_mille(38.0))
+        options = BackendOptions(backend=backend, eds_path=EDS, initial_crank_angle=initial_crank_angle)
+        self.stack = open_stack(options, self.settings, SCALING, self.make_plant)
+        self.stack.link.configure()
+        self.master = DriveMaster(self.stack.link, SCALING, supervision or Supervision(), self.settings.cycle_period)
+        self.inputs = CycleInput(torque=0.0, torque_allowed=True, inhibit_flags=0, stop_category=None)
+        self.outputs = []
+        self.runner = CyclicRunner(self._step, self.settings.cycle_period)
+        self.runner.start()
+
+    def _step(self, now):
+        output = self.master.cycle(now, self.inputs)
+        self.outputs.append(output)
+
+    @property
+    def emulator(self):
+        return self.stack.emulator
+
+    @property
+    def drive(self):
+        """The emulated drive's model (state, applied torque, brake)."""
+        return self.stack.emulator.model if self.stack.emulator else self.stack.link.model
+
+    @property
+    def output(self):
+        return self.master.last_output
+
+    def hold_torque(self):
+        """Gravity-compensating torque at the current crank angle (N*m)."""
+        return self.dynamics.gravity_torque(self.drive.crank_angle)
+
+    def command(self, torque):
+        self.inputs = replace(self.inputs, torque=torque)
+
+    def enable(self, torque=None):
+        ok, message = self.master.request("enable").result(1.0)
+        assert ok, message
+        self.command(self.hold_torque() if torque is None else torque)
+        assert wait_for(lambda: self.drive.state == DriveState.OPERATION_ENABLED and self.output.commanded_torque != 0.0), \
+            f"not enabled: {self.drive.state}, faults {self.master.faults.texts()}"
+
+    def recover(self):
+        return self.master.request("recover").result(1.0)
+
+    def close(self):
+        self.runner.stop()
+        self.stack.close()
+
+
+@pytest.fixture
+def sim_bed():
+    beds = []
+
+    def make(**kwargs):
+        bed = SimBed(**kwargs)
+        beds.append(bed)
+        return bed
+    yield make
+    for bed in beds:
+        bed.close()
