@@ -157,6 +157,11 @@ class ThresholdCheck:
             self.result = CheckResult(LEVEL_STOP, f"{self.label} is {value} (not finite)", value, self.limit)
             return self.result
         magnitude = abs(value)
+        if magnitude <= self.warn_fraction * self.limit:
+            # The common case at 1 kHz: no number formatting (diagnostics show value and limit).
+            self._above_since = None
+            self.result = CheckResult(LEVEL_OK, self.label + " within its limit", magnitude, self.limit)
+            return self.result
         text = f"{self.label} {magnitude:.4g} {self.unit} (limit {self.limit:.4g} {self.unit})"
         if magnitude > self.limit:
             if self._above_since is None:
@@ -167,7 +172,7 @@ class ThresholdCheck:
                 text += f", above for {held:.3f} s of {self.persistence:.3f} s"
         else:
             self._above_since = None
-            level = LEVEL_WARN if magnitude > self.warn_fraction * self.limit else LEVEL_OK
+            level = LEVEL_WARN
         self.result = CheckResult(level, text, magnitude, self.limit)
         return self.result
 
@@ -198,10 +203,14 @@ class RangeCheck:
             self.result = CheckResult(LEVEL_STOP, f"board angle is {board_angle} (not finite)", board_angle)
             return self.result
         beyond = max(board_angle - high, low - board_angle, 0.0)
+        if beyond == 0.0:
+            self.result = CheckResult(LEVEL_OK, "board angle within the envelope", board_angle,
+                                      high if board_angle > 0 else low)
+            return self.result
         text = (f"board angle {math.degrees(board_angle):.2f} deg (envelope "
                 f"{math.degrees(low):.2f}..{math.degrees(high):.2f} deg, margin "
                 f"{math.degrees(self.margin):.2f} deg)")
-        level = LEVEL_STOP if beyond > self.margin else LEVEL_WARN if beyond > 0.0 else LEVEL_OK
+        level = LEVEL_STOP if beyond > self.margin else LEVEL_WARN
         self.result = CheckResult(level, text, board_angle, high if board_angle > 0 else low)
         return self.result
 
@@ -214,7 +223,11 @@ class FiniteCheck:
         self.result = OK_NOT_EVALUATED
 
     def update(self, fields: dict[str, float]) -> CheckResult:
-        bad = [f"{name}={value}" for name, value in fields.items() if not _finite(value)]
+        try:  # fast path: a NaN or inf anywhere makes the sum non-finite
+            total_finite = math.isfinite(sum(fields.values()))
+        except TypeError:
+            total_finite = False
+        bad = [] if total_finite else [f"{name}={value}" for name, value in fields.items() if not _finite(value)]
         if bad:
             self.result = CheckResult(LEVEL_STOP, f"{self.label}: not finite: {', '.join(bad)}")
         else:
@@ -282,10 +295,12 @@ class JumpCheck:
         change = abs(value - previous_value)
         allowed = self.max_rate * (stamp - previous_stamp) + self.tolerance
         self._previous = (stamp, value)
-        level = LEVEL_STOP if change > allowed else LEVEL_OK
-        self.result = CheckResult(level, f"{self.label} changed {change:.4g} {self.unit} in "
-                                  f"{stamp - previous_stamp:.4g} s (plausible {allowed:.4g} {self.unit})",
-                                  change, allowed)
+        if change <= allowed:
+            self.result = CheckResult(LEVEL_OK, self.label + " change plausible", change, allowed)
+        else:
+            self.result = CheckResult(LEVEL_STOP, f"{self.label} changed {change:.4g} {self.unit} in "
+                                      f"{stamp - previous_stamp:.4g} s (plausible {allowed:.4g} {self.unit})",
+                                      change, allowed)
         return self.result
 
 
@@ -348,8 +363,7 @@ class Watchdog:
             self.result = CheckResult(LEVEL_STOP, f"no {self.label} for {age:.3f} s (timeout "
                                       f"{self.timeout:.3f} s)", age, self.timeout)
         else:
-            self.result = CheckResult(LEVEL_OK, f"{self.label} age {age:.3f} s (timeout "
-                                      f"{self.timeout:.3f} s)", age, self.timeout)
+            self.result = CheckResult(LEVEL_OK, self.label + " within its timeout", age, self.timeout)
         return self.result
 
     @property

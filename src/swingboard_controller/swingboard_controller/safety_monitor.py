@@ -309,7 +309,9 @@ class SafetyMonitor:
     def setpoint(self, sample: SetpointSample, now: float) -> Verdict:
         """A TherapySetpoint arrived at ``now``."""
         self._watchdogs["setpoint"].feed(now)
-        fields = dataclasses.asdict(sample)
+        fields = {"stamp": sample.stamp, "crank_angle": sample.crank_angle, "crank_velocity": sample.crank_velocity,
+                  "crank_acceleration": sample.crank_acceleration, "board_angle": sample.board_angle,
+                  "board_velocity": sample.board_velocity}
         if self._plausible("setpoint", fields, sample.stamp):
             self._setpoint = sample
             self._track(now)
@@ -318,7 +320,9 @@ class SafetyMonitor:
     def torque_command(self, sample: TorqueSample, now: float) -> Verdict:
         """A TorqueCommand arrived at ``now``."""
         self._watchdogs["torque_command"].feed(now)
-        if self._plausible("torque_command", dataclasses.asdict(sample), sample.stamp):
+        fields = {"stamp": sample.stamp, "torque": sample.torque, "feedforward_torque": sample.feedforward_torque,
+                  "feedback_torque": sample.feedback_torque}
+        if self._plausible("torque_command", fields, sample.stamp):
             self._results["commanded_torque"] = self._thresholds["commanded_torque"].update(sample.torque, now)
         return self.evaluate(now)
 
@@ -408,7 +412,8 @@ class SafetyMonitor:
         faults = []
         for name, result in self._results.items():
             if result.level == LEVEL_OK:
-                self._since.pop(name, None)
+                if name in self._since:
+                    del self._since[name]
                 continue
             since = self._since.setdefault(name, now)
             latch = result.level == LEVEL_STOP and (self._armed or name in ALWAYS_LATCH)
