@@ -9,12 +9,14 @@
 
   <exec_depend>rclpy</exec_depend>
   <exec_depend>std_msgs</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>swingboard_msgs</exec_depend>
   <exec_depend>swingboard_common</exec_depend>
-  <exec_depend>swingboard_dynamics</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
+  <!-- mcap, mcap-ros2-support, zstandard and lz4 come from PyPI (requirements.lock). -->
 
   <test_depend>python3-pytest</test_depend>
 

@@ -22,7 +22,8 @@ from .bag_reader import Bag
 # Motion limits of the board point E when the bag has no safety monitor parameters
 # (the paper's margins: speed < 1.0 m/s, acceleration < 0.5 g, jerk < 100 m/s^3).
 DEFAULT_LIMITS = {"speed": 1.0, "acceleration": 0.5 * 9.80665, "jerk": 100.0}
-_LIMIT_PATTERNS = {"speed": r"speed", "acceleration": r"accel", "jerk": r"jerk"}
+# The safety monitor's parameter names of these limits (max_board_speed, max_board_acceleration).
+_LIMIT_PATTERNS = {key: rf"^max_board_(point_)?{key}$" for key in DEFAULT_LIMITS}
 JERK_SMOOTHING = 0.010  # s, moving average of the acceleration before differentiating it
 LEVEL_NAMES = {0: "OK", 1: "WARN", 2: "STOP"}
 TOPICS = (names.BOARD_STATE, names.SETPOINT, names.TORQUE_COMMAND, names.CONTROLLER_STATE,
@@ -179,7 +180,7 @@ def motion_limits(parameters: dict[str, dict[str, Any]]) -> dict[str, tuple[floa
     limits = {}
     for key, default in DEFAULT_LIMITS.items():
         found = [(name, value) for name, value in sorted(monitor.items())
-                 if re.search(_LIMIT_PATTERNS[key], name) and isinstance(value, (int, float))
+                 if re.match(_LIMIT_PATTERNS[key], name) and isinstance(value, (int, float))
                  and not isinstance(value, bool) and value > 0]
         limits[key] = ((float(found[0][1]), f"safety_monitor {found[0][0]}") if found
                        else (default, "default (paper margin)"))
