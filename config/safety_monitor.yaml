@@ -8,8 +8,8 @@ safety_monitor:
     publish_rate: 100.0
     diagnostics_rate: 1.0
     linkage_config: ""
-    patient_mass: 4.5
-    patient_com_distance: 0.3
+    patient_mass: -1.0             # kg; -1 = the linkage design's load
+    patient_com_distance: 0.4      # m, used when patient_mass >= 0
     # Settable limits.
     board_flexion_limit: 0.4886921905584123    # rad (28 deg)
     board_extension_limit: 0.6632251157578453    # rad (38 deg)

@@ -33,10 +33,10 @@ BASE_SPECS = (
     ParameterSpec("diagnostics_rate", 1.0, "Hz, rate of the /diagnostics array", 0.1, 10.0, read_only=True),
     ParameterSpec("linkage_config", "", "path to the linkage design YAML; empty = swingboard_dynamics "
                   "default_config()", read_only=True),
-    ParameterSpec("patient_mass", 4.5, "kg, patient load at the board, for the interaction torque model",
-                  0.0, 50.0, read_only=True),
-    ParameterSpec("patient_com_distance", 0.30, "m, patient load centre of mass from D along the rocker",
-                  0.0, 2.0, read_only=True),
+    ParameterSpec("patient_mass", -1.0, "kg, patient load at the board for the interaction torque model; "
+                  "-1 = the linkage design's load", -1.0, 50.0, read_only=True),
+    ParameterSpec("patient_com_distance", 0.40, "m, patient load centre of mass from D along the rocker "
+                  "(used when patient_mass >= 0)", 0.0, 2.0, read_only=True),
 )
 _DIAGNOSTIC_LEVEL = {LEVEL_OK: DiagnosticStatus.OK, LEVEL_WARN: DiagnosticStatus.WARN,
                      LEVEL_STOP: DiagnosticStatus.ERROR}
@@ -123,8 +123,11 @@ class SafetyMonitorNode(Node):
         from swingboard_dynamics import Linkage, LinkageDynamics, PatientLoad, default_config, load_config
 
         config = load_config(base["linkage_config"]) if base["linkage_config"] else default_config()
+        linkage = Linkage(config)
+        if base["patient_mass"] < 0.0:
+            return linkage, LinkageDynamics(config, linkage=linkage)
         load = PatientLoad(mass=base["patient_mass"], distance=base["patient_com_distance"])
-        return Linkage(config), LinkageDynamics(config, load=load)
+        return linkage, LinkageDynamics(config, load=load, linkage=linkage)
 
     # ------------------------------------------------------------- callbacks
     def _on_board_state(self, message: BoardState) -> None:
