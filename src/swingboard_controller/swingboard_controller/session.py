@@ -136,7 +136,7 @@ class Session:
         """Latest SafetyStatus verdict: ``stop`` True for level STOP."""
         self._safety_stop = bool(stop)
         if stop and self.state in SESSION_STATES:
-            self._fault(reason or "safety STOP")
+            self.fault(reason or "safety STOP")
 
     # ------------------------------------------------------------------ commands
     def start(self, now: float, reason: str = "") -> Result:
@@ -314,7 +314,8 @@ class Session:
         self.last_event = text
         self.events.append(text)
 
-    def _fault(self, reason: str) -> None:
+    def fault(self, reason: str) -> None:
+        """Freeze the reference at the measured position and go FAULTED (safety STOP, internal error)."""
         q = self._measured if self._measured is not None else self._hold.crank_angle
         self._hold = self._reference_at_rest(q)
         self._segments, self._index, self._clock = [], 0, None

@@ -1,0 +1,269 @@
+"""``trajectory_generator`` node: a thin rclpy shell around :class:`~swingboard_controller.session.Session`.
+
+Publishes ``TherapySetpoint`` on its own timer at ``control_rate`` (sampling the session at the
+true ``time.monotonic()``: a late tick samples where the profile is now, it never jumps or
+bursts), ``SessionStatus`` at ``status_rate`` (transient-local) and at once after a command,
+``/swingboard/events`` and ``/diagnostics``. Subscribes ``BoardState`` (the measured, unwrapped
+crank angle: nothing is published before the first one) and ``SafetyStatus`` (STOP, or no fresh
+status within ``safety_timeout``, freezes the reference at the measured position). Serves the
+session services (swingboard_msgs/srv/Command). Every therapy setting is a parameter; changes go
+through :meth:`Session.update_settings` and are refused with its reason. See docs/trajectory.md.
+"""
+from __future__ import annotations
+
+import os
+import pathlib
+import time
+import traceback
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from std_msgs.msg import String
+
+from swingboard_common import names, qos
+from swingboard_common.entry import run_node
+from swingboard_common.parameters import ParameterSpec, declare_parameters
+from swingboard_controller import session as sm
+from swingboard_controller.therapy_profiles import (PROFILES, READ_ONLY, SETTINGS, PresetError,
+                                                    TherapySettings, for_profile, load_preset)
+from swingboard_msgs.msg import BoardState, SafetyStatus, SessionStatus, TherapySetpoint
+from swingboard_msgs.srv import Command
+
+NODE_SPECS = (
+    ParameterSpec("control_rate", 1000.0, "Hz, rate of TherapySetpoint", 10.0, 2000.0, read_only=True),
+    ParameterSpec("status_rate", 10.0, "Hz, rate of SessionStatus", 1.0, 50.0, read_only=True),
+    ParameterSpec("linkage_config", "", "path to the linkage design YAML; empty = swingboard_dynamics "
+                  "default_config() (= config/linkage.yaml)", read_only=True),
+    ParameterSpec("safety_timeout", 0.5, "s, a SafetyStatus older than this counts as STOP", 0.05, 10.0,
+                  read_only=True),
+    ParameterSpec("require_safety_ok", True, "refuse a session start until a SafetyStatus OK/WARN arrived",
+                  read_only=True),
+    ParameterSpec("presets_directory", "", "directory of preset YAML files; empty = "
+                  "$SWINGBOARD_ROOT/config/presets", read_only=True),
+    ParameterSpec("preset", "", "load a therapist preset (file name in presets_directory, without .yaml, "
+                  "or a path); refused while a session runs; empty = none"),
+)
+
+
+def setting_specs(settings: TherapySettings) -> list[ParameterSpec]:
+    """One ParameterSpec per therapy setting, its default taken from ``settings``."""
+    specs = []
+    for name, info in SETTINGS.items():
+        unit = f"{info.unit}, " if info.unit else ""
+        specs.append(ParameterSpec(name, getattr(settings, name),
+                                   f"{unit}{info.meaning} [change applies: {info.applies}]",
+                                   info.minimum, info.maximum, read_only=info.applies == READ_ONLY,
+                                   choices=info.choices))
+    return specs
+
+
+class TrajectoryGeneratorNode(Node):
+    """The therapy trajectory generator on the graph (see the module docstring)."""
+
+    def __init__(self, context=None, clock=time.monotonic, **kwargs):
+        super().__init__(names.TRAJECTORY_GENERATOR, context=context, **kwargs)
+        self._now = clock
+        self._base = declare_parameters(self, NODE_SPECS)
+        specs = setting_specs(TherapySettings())
+        profile = declare_parameters(self, [spec for spec in specs if spec.name == "profile"])["profile"]
+        if profile not in PROFILES:
+            raise ValueError(f"profile={profile!r} is not one of {', '.join(PROFILES)}")
+        values = declare_parameters(self, [spec for spec in setting_specs(for_profile(profile))
+                                           if spec.name != "profile"])
+        settings = TherapySettings().updated({"profile": profile, **values})
+        self.session = sm.Session(self._linkage(self._base["linkage_config"]), settings,
+                                  require_safety_ok=self._base["require_safety_ok"])
+        problem = self.session.check_settings(settings)
+        if problem:
+            self.get_logger().warning(f"the configured therapy cannot run (a start will be refused): {problem}")
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+
+        self._setpoint_publisher = self.create_publisher(TherapySetpoint, names.SETPOINT, qos.CONTROL)
+        self._status_publisher = self.create_publisher(SessionStatus, names.SESSION_STATUS, qos.LATCHED)
+        self._events_publisher = self.create_publisher(String, names.EVENTS, qos.STATUS)
+        self._diagnostics_publisher = self.create_publisher(DiagnosticArray, names.DIAGNOSTICS, 10)
+        self.create_subscription(BoardState, names.BOARD_STATE, self._on_board_state, qos.CONTROL)
+        self.create_subscription(SafetyStatus, names.SAFETY_STATUS, self._on_safety_status, qos.STATUS)
+        for service, command in ((names.SESSION_START, self.session.start),
+                                 (names.SESSION_PAUSE, self.session.pause),
+                                 (names.SESSION_RESUME, self.session.resume),
+                                 (names.SESSION_STOP, self.session.stop),
+                                 (names.LOAD_REVERSAL, self.session.load_reversal)):
+            self.create_service(Command, service, self._service(service, command))
+        self._safety_stamp: float | None = None
+        self._ticks = 0
+        self._late_ticks = 0
+        self._previous_tick: float | None = None
+        self._longest_gap = 0.0
+        self._sample_time = 0.0
+        self._rate_window = (self._now(), 0)
+        self._achieved_rate = 0.0
+        self._apply_later: list[Parameter] = []
+        self._control_period = 1.0 / self._base["control_rate"]
+        self.create_timer(self._control_period, self._on_control_tick)
+        self.create_timer(1.0 / self._base["status_rate"], self._publish_status)
+        self.create_timer(1.0, self._on_diagnostics_timer)
+        self._publish_status()
+
+    @staticmethod
+    def _linkage(path: str):
+        from swingboard_dynamics import Linkage, default_config, load_config
+
+        return Linkage(load_config(path) if path else default_config())
+
+    # ------------------------------------------------------------- inputs
+    def _on_board_state(self, message: BoardState) -> None:
+        self._guarded("board state", lambda: self.session.observe_board(message.crank_angle))
+
+    def _on_safety_status(self, message: SafetyStatus) -> None:
+        self._safety_stamp = self._now()
+        stop = message.level == SafetyStatus.LEVEL_STOP
+        reason = "; ".join(fault.text or fault.name for fault in message.active_faults) or "STOP"
+        self._guarded("safety status", lambda: self.session.observe_safety(stop, f"safety STOP: {reason}"))
+
+    def _service(self, name: str, command):
+        def serve(request: Command.Request, response: Command.Response) -> Command.Response:
+            outcome = {}
+            self._guarded(name, lambda: outcome.update(result=command(self._now(), request.reason)))
+            result = outcome.get("result", sm.Result(False, "internal error, see the log"))
+            response.success, response.message = result.success, result.message
+            if not result.success:
+                self.get_logger().info(f"{name} refused: {result.message}")
+            self._publish_status()
+            return response
+        return serve
+
+    def _on_set_parameters(self, parameters) -> SetParametersResult:
+        changes = {p.name: p.value for p in parameters if p.name in SETTINGS}
+        preset = next((p.value for p in parameters if p.name == "preset"), None)
+        try:
+            if preset:
+                if self.session.state in sm.SESSION_STATES:
+                    raise PresetError(f"a preset cannot be loaded while a session is "
+                                      f"{sm.STATE_NAMES[self.session.state]}")
+                changes = {**load_preset(self._preset_path(preset)), **changes}
+            if "profile" in changes and changes["profile"] != self.session.settings.profile:
+                if self.session.state in sm.SESSION_STATES:
+                    raise PresetError(f"profile cannot change while a session is "
+                                      f"{sm.STATE_NAMES[self.session.state]}: stop the session first")
+                if changes["profile"] not in PROFILES:
+                    raise PresetError(f"profile={changes['profile']!r} is not one of {', '.join(PROFILES)}")
+                changes = {**PROFILES[changes["profile"]], **changes}
+            settings = self.session.settings.updated(changes)
+        except PresetError as error:
+            return SetParametersResult(successful=False, reason=str(error))
+        result = self.session.update_settings(settings)
+        self._flush_events()
+        if result.success:
+            asked = {p.name for p in parameters}
+            self._apply_later = [Parameter(name, value=value) for name, value in changes.items()
+                                 if name not in asked and self.get_parameter(name).value != value]
+            if self._apply_later:  # a profile or preset set further parameters: show them
+                self._apply_timer = self.create_timer(0.0, self._apply_deferred)
+        return SetParametersResult(successful=result.success, reason=result.message)
+
+    def _apply_deferred(self) -> None:
+        self._apply_timer.cancel()
+        self.destroy_timer(self._apply_timer)
+        pending, self._apply_later = self._apply_later, []
+        self.set_parameters_atomically(pending)
+
+    def _preset_path(self, preset: str) -> pathlib.Path:
+        if "/" in preset or preset.endswith(".yaml"):
+            return pathlib.Path(preset)
+        directory = self._base["presets_directory"] or os.path.join(
+            os.environ.get("SWINGBOARD_ROOT", "."), "config", "presets")
+        return pathlib.Path(directory) / f"{preset}.yaml"
+
+    # ------------------------------------------------------------- outputs
+    def _on_control_tick(self) -> None:
+        now = self._now()
+        if self._previous_tick is not None:
+            gap = now - self._previous_tick
+            self._longest_gap = max(self._longest_gap, gap)
+            self._late_ticks += gap > 1.5 * self._control_period
+        self._previous_tick = now
+        self._ticks += 1
+        if (self._safety_stamp is not None and now - self._safety_stamp > self._base["safety_timeout"]
+                and self.session.state in sm.SESSION_STATES):
+            self.session.observe_safety(True, "safety status stale (no SafetyStatus within "
+                                              f"{self._base['safety_timeout']:g} s)")
+        outcome = {}
+        self._guarded("control tick", lambda: outcome.update(point=self.session.sample(now)))
+        point = outcome.get("point")
+        self._sample_time += self._now() - now
+        if point is None:
+            return
+        message = TherapySetpoint(crank_angle=point.crank_angle, crank_velocity=point.crank_velocity,
+                                  crank_acceleration=point.crank_acceleration, board_angle=point.board_angle,
+                                  board_velocity=point.board_velocity, profile=self.session.settings.profile,
+                                  cycle_index=point.cycle, phase=point.phase)
+        message.header.stamp = self.get_clock().now().to_msg()
+        message.header.frame_id = names.TRAJECTORY_GENERATOR
+        self._setpoint_publisher.publish(message)
+        if self.session.events:
+            self._flush_events()
+
+    def _publish_status(self) -> None:
+        status = self.session.status(self._now())
+        message = SessionStatus(state=status.state, state_name=status.state_name, profile=status.profile,
+                                crank_mode=status.crank_mode, cycle=status.cycle,
+                                cycles_total=status.cycles_total, elapsed=status.elapsed,
+                                remaining=status.remaining, range_flexion=status.range_flexion,
+                                range_extension=status.range_extension, last_event=status.last_event)
+        message.header.stamp = self.get_clock().now().to_msg()
+        self._status_publisher.publish(message)
+        self._flush_events()
+
+    def _flush_events(self) -> None:
+        for text in self.session.drain_events():
+            if "FAULT" in text or "not possible" in text:
+                self.get_logger().warning(text)
+            else:
+                self.get_logger().info(text)
+            self._events_publisher.publish(String(data=f"{names.TRAJECTORY_GENERATOR}: {text}"))
+
+    def _guarded(self, what: str, action) -> None:
+        """Run ``action``; an exception (a bug) freezes the reference at the measured position."""
+        try:
+            action()
+        except Exception as error:
+            self.get_logger().error(f"{what} failed: {traceback.format_exc()}")
+            if self.session.state in sm.SESSION_STATES:
+                self.session.fault(f"internal error in {what}: {type(error).__name__}: {error}")
+            self._flush_events()
+
+    def _on_diagnostics_timer(self) -> None:
+        now = self._now()
+        started, ticks = self._rate_window
+        self._achieved_rate = (self._ticks - ticks) / max(now - started, 1e-9)
+        mean_cost = self._sample_time / max(self._ticks - ticks, 1)
+        self._rate_window, self._sample_time = (now, self._ticks), 0.0
+        array = DiagnosticArray()
+        array.header.stamp = self.get_clock().now().to_msg()
+        timing = DiagnosticStatus(name=f"{names.TRAJECTORY_GENERATOR}: setpoint timing", hardware_id="swingboard",
+                                  level=DiagnosticStatus.OK if self._achieved_rate > 0.8 * self._base["control_rate"]
+                                  else DiagnosticStatus.WARN,
+                                  message=f"{self._achieved_rate:.0f} Hz of {self._base['control_rate']:g} Hz")
+        timing.values = [KeyValue(key="achieved_rate", value=f"{self._achieved_rate:.1f}"),
+                         KeyValue(key="late_ticks", value=str(self._late_ticks)),
+                         KeyValue(key="longest_gap_s", value=f"{self._longest_gap:.4f}"),
+                         KeyValue(key="mean_sample_cost_us", value=f"{mean_cost * 1e6:.1f}")]
+        status = self.session.status(now)
+        session = DiagnosticStatus(name=f"{names.TRAJECTORY_GENERATOR}: session", hardware_id="swingboard",
+                                   level=DiagnosticStatus.ERROR if status.state == sm.FAULTED else DiagnosticStatus.OK,
+                                   message=f"{status.state_name} {status.crank_mode} cycle {status.cycle}")
+        session.values = [KeyValue(key="last_event", value=status.last_event[:200])]
+        array.status = [timing, session]
+        self._diagnostics_publisher.publish(array)
+        self._longest_gap = 0.0
+
+
+def main(args=None) -> int:
+    return run_node(TrajectoryGeneratorNode, args=args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
