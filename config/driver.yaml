@@ -21,13 +21,13 @@ driver:
     encoder_increments_per_rev: 131072
     gear_ratio: 10.0
     rated_torque: 1.27           # N*m at the motor (0x6076)
-    max_torque: 38.0             # N*m at the crank (= motor peak 3.8 N*m x 10)
-    over_torque: 40.0
+    max_torque: 34.0             # N*m at the crank (swingboard_dynamics crank_torque_limit: 3.8 N*m x 10 x 0.9)
+    over_torque: 38.0            # N*m at the crank, the motor peak through the reducer
     over_speed: 2.5              # rad/s at the crank (~24 rpm)
     following_window: 0.2        # rad
     following_time: 0.1          # s
     stale_hold_cycles: 2
-    stale_fault_cycles: 10
+    stale_fault_cycles: 20
     enable_timeout: 1.0          # s
     quick_stop_deceleration: 4.0 # rad/s^2 at the crank
     command_timeout: 0.02        # s

@@ -97,6 +97,7 @@ class BackendOptions:
     eds_path: str = ""
     candump_log: str = ""
     initial_crank_angle: float = 0.0
+    realtime_priority: int = 0        # SCHED_FIFO priority of the CAN receive threads (0 = normal)
 
 
 def open_stack(options: BackendOptions, settings: LinkSettings, scaling: DriveScaling, make_plant) -> Stack:
@@ -129,7 +130,8 @@ def _sim_can_stack(options, settings, scaling, make_plant) -> Stack:
     channel = f"swingboard-{uuid.uuid4().hex}"         # private to this stack: no cross-talk
     drive_bus = can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
     emulator = EmulatedDrive(drive_bus, settings.drive_node_id, options.eds_path, make_plant, scaling,
-                             initial_crank_angle=options.initial_crank_angle)
+                             initial_crank_angle=options.initial_crank_angle,
+                             realtime_priority=options.realtime_priority)
     emulator.start()
     master_bus = can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
     try:
@@ -144,7 +146,7 @@ def _sim_can_stack(options, settings, scaling, make_plant) -> Stack:
 
 def _can_stack(backend, inner, options, settings, scaling, simulated) -> Stack:
     bus = InstrumentedBus(inner, options.candump_log, options.can_channel)
-    link = CanOpenLink(bus, options.eds_path, settings, scaling)
+    link = CanOpenLink(bus, options.eds_path, settings, scaling, options.realtime_priority)
     link.open()
     return Stack(link, backend, simulated, bus=bus, closers=[link.close])
 

@@ -19,6 +19,7 @@ import canopen
 from . import pdo
 from .cia402 import MODE_CYCLIC_SYNCHRONOUS_TORQUE
 from .pdo import NMT_OPERATIONAL
+from .realtime import make_current_thread_realtime
 from .units import DriveScaling
 
 logger = logging.getLogger(__name__)
@@ -60,7 +61,9 @@ class CanOpenLink:
 
     simulated = False
 
-    def __init__(self, bus: can.BusABC, eds_path: str, settings: LinkSettings, scaling: DriveScaling):
+    def __init__(self, bus: can.BusABC, eds_path: str, settings: LinkSettings, scaling: DriveScaling,
+                 realtime_priority: int = 0):
+        self.realtime_priority = realtime_priority
         self.bus = bus
         self.eds_path = eds_path
         self.settings = settings
@@ -206,6 +209,7 @@ class CanOpenLink:
 
     # -- receive (notifier thread) ---------------------------------------------------------------
     def _count(self, data):
+        make_current_thread_realtime(self.realtime_priority)   # the notifier thread, once
         self.frames_received += 1
         self.bits += pdo.frame_bits(len(data))
 

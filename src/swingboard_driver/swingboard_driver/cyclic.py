@@ -13,6 +13,8 @@ from typing import Callable
 
 import numpy as np
 
+from .realtime import make_current_thread_realtime
+
 logger = logging.getLogger(__name__)
 
 
@@ -46,8 +48,11 @@ class CycleStats:
 class CyclicRunner:
     """Runs ``step(now)`` every ``period`` s in its own thread until :meth:`stop`."""
 
-    def __init__(self, step: Callable[[float], None], period: float, name: str = "driver-cycle"):
+    def __init__(self, step: Callable[[float], None], period: float, name: str = "driver-cycle",
+                 realtime_priority: int = 0):
         self.step = step
+        self.realtime_priority = realtime_priority
+        self.realtime_error: str | None = None
         self.period = period
         self.name = name
         self.stats = CycleStats(period)
@@ -71,6 +76,7 @@ class CyclicRunner:
         return self._thread is not None and self._thread.is_alive()
 
     def _run(self):
+        self.realtime_error = make_current_thread_realtime(self.realtime_priority)
         scheduled = time.monotonic()
         while not self._stop.is_set():
             now = time.monotonic()

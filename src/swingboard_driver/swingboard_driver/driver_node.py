@@ -52,13 +52,13 @@ SPECS = [
     ParameterSpec("encoder_increments_per_rev", 131072, "encoder increments per motor revolution (0x608F)", 1, 1 << 30),
     ParameterSpec("gear_ratio", 10.0, "motor revolutions per crank revolution (0x6091)", 0.1, 1000.0),
     ParameterSpec("rated_torque", 1.27, "N*m at the motor, drive's rated torque (0x6076)", 0.01, 1000.0),
-    ParameterSpec("max_torque", 38.0, "N*m at the crank, command limit (0x6072)", 0.1, 1000.0),
-    ParameterSpec("over_torque", 40.0, "N*m at the crank, measured torque fault limit (>= max_torque)", 0.1, 1000.0),
+    ParameterSpec("max_torque", 34.0, "N*m at the crank, command limit (0x6072)", 0.1, 1000.0),
+    ParameterSpec("over_torque", 38.0, "N*m at the crank, measured torque fault limit (>= max_torque)", 0.1, 1000.0),
     ParameterSpec("over_speed", 2.5, "rad/s at the crank, velocity fault limit", 0.05, 50.0),
     ParameterSpec("following_window", 0.2, "rad, crank angle tracking window around /swingboard/setpoint", 0.001, 6.3),
     ParameterSpec("following_time", 0.1, "s, time outside the window before the fault", 0.0, 10.0),
     ParameterSpec("stale_hold_cycles", 2, "cycles the last feedback/command is held without TPDOs", 0, 10),
-    ParameterSpec("stale_fault_cycles", 10, "cycles without TPDOs before the stale-feedback fault", 1, 1000),
+    ParameterSpec("stale_fault_cycles", 20, "cycles without TPDOs before the stale-feedback fault", 1, 1000),
     ParameterSpec("enable_timeout", 1.0, "s, bound of the walk to Operation enabled", 0.05, 30.0),
     ParameterSpec("quick_stop_deceleration", 4.0, "rad/s^2 at the crank, quick stop ramp (0x6085)", 0.1, 1000.0),
     ParameterSpec("command_timeout", 0.02, "s, a TorqueCommand older than this gives zero torque", 0.001, 1.0),
@@ -235,7 +235,8 @@ class DriverNode(LifecycleNode):
     # -- the cycle (cyclic thread) ------------------------------------------------------------------
     def _cycle(self, now: float):
         output = self._master.cycle(now, self._gate.evaluate(now, time.time()))
-        self._publish_board_state(output)
+        if self.context.ok():                 # not while the process shuts down
+            self._publish_board_state(output)
 
     def _publish_board_state(self, output):
         stamp = self.get_clock().now().to_msg()

@@ -13,8 +13,9 @@ EDS plus what LocalNode does not do by itself.
   resistance torque, raw frames.
 
 Deadlines run on the emulator's own clock: if the emulator's supervision thread itself was not
-scheduled (the whole process stalled), that time does not count, because the emulated drive
-stalls with the process it lives in; a master that stalls alone still trips them.
+scheduled (the whole process stalled), that time does not count, and while frames wait in its
+receive queue unprocessed nothing is judged, because the emulated drive stalls with the process
+it lives in; a master that stalls alone still trips them.
 """
 from __future__ import annotations
 
@@ -29,6 +30,7 @@ from . import pdo
 from .cia402 import statusword_for
 from .drive_model import DriveModel, DriveModelConfig
 from .faults import EMCY_HEARTBEAT, EMCY_PDO_LENGTH, EMCY_RPDO_TIMEOUT, EMCY_SYNC_LOST
+from .realtime import make_current_thread_realtime
 from .units import DriveScaling
 
 logger = logging.getLogger(__name__)
@@ -57,8 +59,9 @@ class EmulatedDrive:
 
     def __init__(self, bus: can.BusABC, node_id: int, eds_path: str, make_plant, scaling: DriveScaling,
                  initial_crank_angle: float = 0.0, position_offset: int = 0, sync_loss_cycles: int = 20,
-                 tick: float = 0.002, model_config: DriveModelConfig | None = None):
+                 tick: float = 0.002, model_config: DriveModelConfig | None = None, realtime_priority: int = 0):
         self.bus = bus
+        self.realtime_priority = realtime_priority
         self.node_id = node_id
         self.sync_loss_cycles = sync_loss_cycles
         self.tick = tick
@@ -213,6 +216,7 @@ class EmulatedDrive:
 
     # -- cyclic -------------------------------------------------------------------------------
     def _on_sync(self, can_id, data, timestamp):
+        make_current_thread_realtime(self.realtime_priority)   # the receive thread, once
         if pdo.SYNC_COB_ID in self.drop_rx or self.nmt_state != NMT_OPERATIONAL:
             return
         with self._lock:
@@ -261,6 +265,7 @@ class EmulatedDrive:
 
     # -- supervision thread ---------------------------------------------------------------------
     def _supervise(self):
+        make_current_thread_realtime(self.realtime_priority)
         previous = time.monotonic()
         while self._running:
             time.sleep(self.tick)
@@ -276,11 +281,17 @@ class EmulatedDrive:
                         self._last_step += stalled
                 try:
                     self._send_due(now)
-                    if self.nmt_state == NMT_OPERATIONAL:
+                    if self.nmt_state == NMT_OPERATIONAL and not self._receive_backlog():
                         self._check_deadlines(now)
                         self._free_run(now)
                 except can.CanError as error:
                     logger.warning("emulated drive: send failed: %s", error)
+
+    def _receive_backlog(self) -> bool:
+        """Frames on the bus this emulator has not processed yet (its receive thread was not
+        scheduled): the master's frames did arrive, so no deadline is judged on stale bookkeeping."""
+        pending = getattr(self.bus, "queue", None)
+        return pending is not None and not pending.empty()
 
     def _send_due(self, now: float):
         period = self._od(0x1017) * 1e-3

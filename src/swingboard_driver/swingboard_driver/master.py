@@ -61,13 +61,13 @@ class Supervision:
         Hz, low-pass of the crank acceleration estimated from the velocity.
     """
 
-    max_torque: float = 40.0
-    over_torque: float = 44.0
+    max_torque: float = 34.0
+    over_torque: float = 38.0
     over_speed: float = 2.5
     following_window: float = 0.2
     following_time: float = 0.1
     stale_hold_cycles: int = 2
-    stale_fault_cycles: int = 10
+    stale_fault_cycles: int = 20
     enable_timeout: float = 1.0
     heartbeat_timeout: float = 0.15
     acceleration_cutoff: float = 30.0

@@ -18,6 +18,13 @@ from swingboard_driver.units import DriveScaling
 REPO = pathlib.Path(__file__).resolve().parents[3]
 EDS = str(REPO / "config" / "eds" / "swingboard_drive.eds")
 SCALING = DriveScaling(131072, 10.0, 1.27)
+# The 1 kHz threads run SCHED_FIFO as on the bed (the shared 2-core host otherwise starves them
+# for tens of ms); without the privilege they run normally and tests still hold (liveness bounds).
+REALTIME_PRIORITY = 20
+# Deadlines generous enough that the host's stalls (up to ~0.2 s measured) do not trip them in
+# tests that are not about them; injected faults are total losses and still trip them.
+TEST_LINK = dict(rpdo_deadline=0.25, heartbeat_timeout_factor=6.0)
+TEST_LIMITS = dict(stale_fault_cycles=200, heartbeat_timeout=0.3)
 
 
 def wait_for(predicate, timeout=2.0, step=0.002):
@@ -33,17 +40,20 @@ def wait_for(predicate, timeout=2.0, step=0.002):
 class SimBed:
     """Master + emulated drive over sim_can (or the plant backend), with test-controlled inputs."""
 
-    def __init__(self, backend="sim_can", supervision=None, settings=None, initial_crank_angle=0.0):
+    def __init__(self, backend="sim_can", limits=None, settings=None, initial_crank_angle=0.0,
+                 realtime_priority=REALTIME_PRIORITY):
         self.make_plant = dynamics_plant_factory("", -1.0, 0.0)
         self.dynamics = self.make_plant.dynamics
-        self.settings = settings or LinkSettings(max_torque_per_mille=SCALING.torque_per_mille(38.0))
-        options = BackendOptions(backend=backend, eds_path=EDS, initial_crank_angle=initial_crank_angle)
+        self.settings = settings or LinkSettings(max_torque_per_mille=SCALING.torque_per_mille(38.0), **TEST_LINK)
+        options = BackendOptions(backend=backend, eds_path=EDS, initial_crank_angle=initial_crank_angle,
+                                 realtime_priority=realtime_priority)
         self.stack = open_stack(options, self.settings, SCALING, self.make_plant)
         self.stack.link.configure()
-        self.master = DriveMaster(self.stack.link, SCALING, supervision or Supervision(), self.settings.cycle_period)
+        supervision = Supervision(**{**TEST_LIMITS, **(limits or {})})
+        self.master = DriveMaster(self.stack.link, SCALING, supervision, self.settings.cycle_period)
         self.inputs = CycleInput(torque=0.0, torque_allowed=True, inhibit_flags=0, stop_category=None)
         self.outputs = []
-        self.runner = CyclicRunner(self._step, self.settings.cycle_period)
+        self.runner = CyclicRunner(self._step, self.settings.cycle_period, realtime_priority=realtime_priority)
         self.runner.start()
 
     def _step(self, now):

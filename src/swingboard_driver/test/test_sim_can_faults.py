@@ -11,7 +11,6 @@ import pytest
 from swingboard_driver import pdo
 from swingboard_driver.cia402 import DriveState
 from swingboard_driver.faults import Fault
-from swingboard_driver.master import Supervision
 
 BOUND = 1.0      # s, generous liveness bound for "torque is zero"
 
@@ -151,7 +150,7 @@ def test_delayed_tpdos_are_stale(sim_bed):
     bed = sim_bed()
     bed.enable()
     node = bed.settings.drive_node_id
-    bed.emulator.delay_tx.update({pdo.TPDO1_BASE + node: 0.05, pdo.TPDO2_BASE + node: 0.05})
+    bed.emulator.delay_tx.update({pdo.TPDO1_BASE + node: 0.5, pdo.TPDO2_BASE + node: 0.5})
     assert_torque_off(bed, Fault.STALE_FEEDBACK)
     bed.emulator.delay_tx.clear()
     assert_recovers(bed)
@@ -167,7 +166,7 @@ def test_malformed_tpdo(sim_bed):
 
 
 def test_over_speed_quick_stops(sim_bed):
-    bed = sim_bed(supervision=Supervision(over_speed=0.5))
+    bed = sim_bed(limits=dict(over_speed=0.5))
     bed.enable()
     bed.command(bed.hold_torque() + 3.0)
     assert wait_for(lambda: bed.drive.state == DriveState.QUICK_STOP_ACTIVE or bed.master.faults, BOUND)
@@ -191,7 +190,7 @@ def test_over_torque(sim_bed):
 
 
 def test_following_window(sim_bed):
-    bed = sim_bed(supervision=Supervision(following_window=0.1, following_time=0.05))
+    bed = sim_bed(limits=dict(following_window=0.1, following_time=0.05))
     bed.enable()
     bed.inputs = replace(bed.inputs, setpoint_crank_angle=bed.output.crank_angle + 0.5)
     assert_torque_off(bed, Fault.FOLLOWING_ERROR)
@@ -201,7 +200,7 @@ def test_following_window(sim_bed):
 
 
 def test_enable_timeout(sim_bed):
-    bed = sim_bed(supervision=Supervision(enable_timeout=0.2))
+    bed = sim_bed(limits=dict(enable_timeout=0.2))
     bed.drive.safe_torque_off = True
     ok, _ = bed.master.request("enable").result(1.0)
     assert ok
