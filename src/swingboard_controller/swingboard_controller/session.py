@@ -437,7 +437,7 @@ class Session:
         for attempt in range(8):
             segments = self._cycle_segments(start_time, state, cycle_range, settings, self._cycle,
                                             last, slow=1.5 ** attempt)
-            reason = check_motion_limits(segments, self.linkage, settings.limits, "cycle")
+            reason = check_motion_limits(segments, self.linkage, settings.limits, "cycle", settings.stop_time)
             if not reason:
                 return segments
         raise PlanError(reason)
