@@ -20,8 +20,8 @@ import subprocess
 import sys
 import time
 
-from lifecycle_msgs.msg import Transition
-from lifecycle_msgs.srv import ChangeState
+from lifecycle_msgs.msg import State, Transition
+from lifecycle_msgs.srv import ChangeState, GetState
 from swingboard_common import names
 from swingboard_common.qos import CONTROL, LATCHED, STATUS
 from swingboard_msgs.msg import ControllerState, SafetyStatus, SessionStatus
@@ -103,7 +103,7 @@ class Session:
         overrides = _overrides(self.args.set)
         backend = "socketcan" if self.args.hardware else self.args.backend
         defaults = {
-            names.RECORDER: [f"output_dir:={self.run_dir}"],
+            names.RECORDER: [f"output_directory:={self.run_dir.parent}", f"session_id:={self.run_dir.name}"],
             names.DRIVER: [f"backend:={backend}"],
             names.TRAJECTORY_GENERATOR: [f"profile:={self.args.profile}", f"cycles:={self.args.cycles}"],
         }
@@ -212,8 +212,17 @@ class Session:
             if session is not None and session.state not in (SessionStatus.STATE_IDLE, SessionStatus.STATE_FAULTED):
                 self._try(lambda: self.command(names.SESSION_STOP, "swingboard-session: shutdown"))
                 self._wait_idle(30.0)
-            self._try(lambda: self.driver_transition(Transition.TRANSITION_DEACTIVATE, "deactivate"))
+            if self._driver_state() == State.PRIMARY_STATE_ACTIVE:
+                self._try(lambda: self.driver_transition(Transition.TRANSITION_DEACTIVATE, "deactivate"))
         return self.processes.stop_all(STOP_ORDER)
+
+    def _driver_state(self) -> int | None:
+        """The driver's lifecycle state id, or None when it does not answer."""
+        try:
+            return self.client.call(GetState, f"/{names.DRIVER}/get_state", GetState.Request(),
+                                    timeout_sec=5.0).current_state.id
+        except ServiceError:
+            return None
 
     def _wait_idle(self, timeout_sec: float) -> None:
         deadline = time.monotonic() + timeout_sec
