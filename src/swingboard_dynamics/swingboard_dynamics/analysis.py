@@ -163,7 +163,8 @@ def analyze(dynamics, motion=None, samples=3600, with_checks=True):
     if with_checks:
         result['checks'] = numerical_checks(dynamics, cycle, forces, breakdown)
     result['arrays'] = {'t': t, 'q': q, 'qd': qd, 'qdd': qdd, 'cycle': cycle,
-                        'breakdown': breakdown, 'forces': forces}
+                        'breakdown': breakdown, 'forces': forces,
+                        'd_point': config.ground * np.exp(1j * config.ground_angle)}
     return result
 
 

@@ -436,9 +436,21 @@ def config_to_dict(config):
     }
 
 
+def _plain(value):
+    """numpy scalars -> Python numbers, recursively (for YAML)."""
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    if hasattr(value, 'item') and not isinstance(value, (str, bytes)):
+        return value.item()
+    return value
+
+
 def save_config(config, path, header=''):
     """Write the design as YAML (with an optional comment header)."""
-    text = yaml.safe_dump(config_to_dict(config), sort_keys=False, default_flow_style=False)
+    text = yaml.safe_dump(_plain(config_to_dict(config)), sort_keys=False,
+                          default_flow_style=False)
     comment = ''.join(f'# {line}\n' for line in header.splitlines())
     with open(path, 'w', encoding='utf-8') as stream:
         stream.write(comment + text)
