@@ -38,3 +38,4 @@ driver:
     patient_load_distance: 0.40  # m
     initial_crank_angle: 0.0     # rad, simulated bed at power-up
     joint_state_decimation: 10
+    realtime_priority: 40        # SCHED_FIFO for the 1 kHz threads (0 = normal scheduling)

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 import can
 import canopen
+from canopen.sdo.exceptions import SdoError
 
 from . import pdo
 from .cia402 import MODE_CYCLIC_SYNCHRONOUS_TORQUE
@@ -110,7 +111,7 @@ class CanOpenLink:
             self._configure_pdos()
             self.node.nmt.send_command(0x01)                 # start: operational
             self._wait_operational()
-        except (canopen.SdoError, can.CanError) as error:
+        except (SdoError, can.CanError) as error:
             raise LinkError(f"configuring drive {self.settings.drive_node_id}: {error}") from error
 
     def _reset_node(self):

@@ -72,6 +72,8 @@ SPECS = [
                   0.0, 2.0),
     ParameterSpec("initial_crank_angle", 0.0, "rad, crank angle of the simulated bed at power-up", -100.0, 100.0),
     ParameterSpec("joint_state_decimation", 10, "publish JointState every N cycles", 1, 1000),
+    ParameterSpec("realtime_priority", 0, "SCHED_FIFO priority of the cyclic and CAN receive threads "
+                  "(0 = normal scheduling; needs CAP_SYS_NICE)", 0, 99),
 ]
 SPEC_BY_NAME = {spec.name: spec for spec in SPECS}
 EVENT_PERIOD = 0.05
@@ -143,7 +145,7 @@ class DriverNode(LifecycleNode):
             self._linkage = make_plant.dynamics.linkage
             options = BackendOptions(v["backend"], v["can_interface"], v["can_channel"], v["can_bitrate"],
                                      v["allow_sim_fallback"], v["eds_file"] or installed_eds(), v["candump_log"],
-                                     v["initial_crank_angle"])
+                                     v["initial_crank_angle"], v["realtime_priority"])
             self._stack = open_stack(options, settings, scaling, make_plant)
             if self._stack.fallback_reason:
                 self.get_logger().error(self._stack.fallback_reason)
@@ -220,7 +222,8 @@ class DriverNode(LifecycleNode):
         self.get_logger().error("the drive did not leave Operation enabled / Quick stop in time")
 
     def _start_cycle(self):
-        self._runner = CyclicRunner(self._cycle, self.values["cycle_period"])
+        self._runner = CyclicRunner(self._cycle, self.values["cycle_period"],
+                                    realtime_priority=self.values["realtime_priority"])
         self._runner.start()
 
     def _release(self):
