@@ -111,6 +111,7 @@ class CanOpenLink:
             self._configure_pdos()
             self.node.nmt.send_command(0x01)                 # start: operational
             self._wait_operational()
+            self._events.clear()                             # the reset's own boot-up is no fault
         except (SdoError, can.CanError) as error:
             raise LinkError(f"configuring drive {self.settings.drive_node_id}: {error}") from error
 
