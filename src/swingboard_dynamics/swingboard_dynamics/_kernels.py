@@ -3,7 +3,7 @@
 :func:`make_kernels` closes the formulas over a set of elementary functions: Python's ``math``
 (scalar hot path: the controller's feed-forward), ``numpy`` (whole-cycle analysis on arrays)
 and, compiled by numba, the long-simulation kernel (see :mod:`.fast`). The formulas therefore
-use no branches on values and no calls to other Python functions.
+use no branches on values; crank_terms and potential call only rocker_direction.
 
 All angles here are in the GROUND frame: x' along A->D, y' to its left; the crank angle q, the
 coupler angle t2 and the rocker angle t3 are measured counter-clockwise from A->D.
@@ -30,8 +30,24 @@ PARAMETER_NAMES = ('a', 'b', 'c', 'd', 'sign', 'sin_ground', 'cos_ground', 'g', 
 
 
 def make_kernels(sin, cos, atan2, acos, sqrt, tanh):
-    """Return (rocker_angles, angle_derivatives, crank_terms, potential) closed over the
-    given elementary functions (scalar ``math`` or array ``numpy`` versions)."""
+    """Return (rocker_angles, angle_derivatives, crank_terms, potential, rocker_direction)
+    closed over the given elementary functions (scalar ``math`` or array ``numpy`` versions)."""
+
+    def rocker_direction(cq, sq, a, b, c, d, sign):
+        """(cos t3, sin t3, t3) of the Freudenstein solution without evaluating atan2 + acos and
+        then cos/sin of their sum: with cos(phi), sin(phi) = (E, F)/R and cos(psi) = K/R,
+        t3 = phi + sign*psi by the angle-sum identities (one atan2 left, for t3 itself; in a
+        crank-rocker t3 stays inside (-pi, pi) on either branch)."""
+        e_coef = 2.0 * c * (d - a * cq)
+        f_coef = -2.0 * a * c * sq
+        k_coef = b * b - a * a - c * c - d * d + 2.0 * a * d * cq
+        radius = sqrt(e_coef * e_coef + f_coef * f_coef)
+        cos_psi = k_coef / radius
+        sin_psi = sign * sqrt(1.0 - cos_psi * cos_psi)
+        cos_phi, sin_phi = e_coef / radius, f_coef / radius
+        c3 = cos_phi * cos_psi - sin_phi * sin_psi
+        s3 = sin_phi * cos_psi + cos_phi * sin_psi
+        return c3, s3, atan2(s3, c3)
 
     def rocker_angles(q, p):
         """(coupler angle t2 - unwrapped against t3 -, rocker angle t3) at crank angle q.
@@ -80,17 +96,14 @@ def make_kernels(sin, cos, atan2, acos, sqrt, tanh):
 
         Returns (I_eq, dI_eq/dq, G, c_eq, T_joint_coulomb, spring torque, t3) where
         inverse dynamics is tau = I_eq qdd + 1/2 I_eq' qd^2 + G + c_eq qd + spring
-        + b_drive qd + (T_joint_coulomb + T_drive) sgn(qd). Self-contained (numba).
+        + b_drive qd + (T_joint_coulomb + T_drive) sgn(qd). Calls only rocker_direction (numba
+        compiles both).
         """
         (a, b, c, d, sign, sin_g, cos_g, g, j_a, m1x, m1y, m2, s2x, s2y, i2, j_d, m3x, m3y,
          m3, c_a, c_b, c_c, c_d, t_a, t_b, t_c, t_d, eps, b_drive, t_drive, k_spring,
          free_angle) = p
         cq, sq = cos(q), sin(q)
-        e_coef = 2.0 * c * (d - a * cq)
-        f_coef = -2.0 * a * c * sq
-        k_coef = b * b - a * a - c * c - d * d + 2.0 * a * d * cq
-        t3 = atan2(f_coef, e_coef) + sign * acos(k_coef / sqrt(e_coef * e_coef + f_coef * f_coef))
-        c3, s3 = cos(t3), sin(t3)
+        c3, s3, t3 = rocker_direction(cq, sq, a, b, c, d, sign)
         dx = d + c * c3 - a * cq
         dy = c * s3 - a * sq
         inv_len = 1.0 / b  # |C - B| = b on closure
@@ -129,11 +142,7 @@ def make_kernels(sin, cos, atan2, acos, sqrt, tanh):
          m3, c_a, c_b, c_c, c_d, t_a, t_b, t_c, t_d, eps, b_drive, t_drive, k_spring,
          free_angle) = p
         cq, sq = cos(q), sin(q)
-        e_coef = 2.0 * c * (d - a * cq)
-        f_coef = -2.0 * a * c * sq
-        k_coef = b * b - a * a - c * c - d * d + 2.0 * a * d * cq
-        t3 = atan2(f_coef, e_coef) + sign * acos(k_coef / sqrt(e_coef * e_coef + f_coef * f_coef))
-        c3, s3 = cos(t3), sin(t3)
+        c3, s3, t3 = rocker_direction(cq, sq, a, b, c, d, sign)
         c2, s2 = (d + c * c3 - a * cq) / b, (c * s3 - a * sq) / b
         crank = (m1x * cq - m1y * sq, m1x * sq + m1y * cq)
         coupler = (m2 * (a * cq + s2x * c2 - s2y * s2), m2 * (a * sq + s2x * s2 + s2y * c2))
@@ -142,7 +151,7 @@ def make_kernels(sin, cos, atan2, acos, sqrt, tanh):
         y = crank[1] + coupler[1] + rocker[1]
         return g * (sin_g * x + cos_g * y) + 0.5 * k_spring * (t3 - free_angle) ** 2
 
-    return rocker_angles, angle_derivatives, crank_terms, potential
+    return rocker_angles, angle_derivatives, crank_terms, potential, rocker_direction
 
 
 SCALAR = make_kernels(math.sin, math.cos, math.atan2, math.acos, math.sqrt, math.tanh)

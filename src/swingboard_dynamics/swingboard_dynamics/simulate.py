@@ -18,6 +18,15 @@ _COMPILED = {}
 AUTO_NUMBA_STEPS = 200_000  # below this the compile time (~1 s) is not worth it
 
 
+def _rebind(function, direction):
+    """A copy of a kernel closure whose ``rocker_direction`` cell is the compiled one."""
+    import types
+    cells = tuple(types.CellType(direction) if name == 'rocker_direction' else cell
+                  for name, cell in zip(function.__code__.co_freevars, function.__closure__))
+    return types.FunctionType(function.__code__, function.__globals__, function.__name__,
+                              function.__defaults__, cells)
+
+
 def _compiled_kernel():
     """Build (once per process) the numba RK4 loop over the scalar formulas."""
     if 'run' in _COMPILED:
@@ -25,8 +34,11 @@ def _compiled_kernel():
     import numba
 
     jit = numba.njit(error_model='numpy')  # IEEE division semantics, no Python checks
-    terms = jit(SCALAR[2])
-    potential = jit(SCALAR[3])
+    # the kernels call rocker_direction through their closure: compile it first, then rebuild
+    # the two kernels around the compiled one
+    direction = jit(SCALAR[4])
+    terms = jit(_rebind(SCALAR[2], direction))
+    potential = jit(_rebind(SCALAR[3], direction))
 
     @jit
     def acceleration(q, w, tau, p):
