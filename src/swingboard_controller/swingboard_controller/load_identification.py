@@ -364,6 +364,12 @@ class LoadIdentifier:
         return np.array([load.inertia + mass * (load.distance ** 2 + load.offset ** 2),
                          mass * load.distance, mass * load.offset])
 
+    def set_settings(self, settings: IdentificationSettings) -> None:
+        """New settings (ValueError and no change if invalid); the estimate restarts from the nominal load."""
+        settings.validate()
+        self.settings = settings
+        self.reset(self.nominal_load)
+
     def reset(self, nominal_load=None) -> None:
         """Back to the nominal (or a new nominal) load."""
         if nominal_load is not None:

@@ -115,6 +115,10 @@ class ModelBasedController:
         self.model_load = load
         self.law.set_model(self.unloaded.with_load(load))
 
+    def holding_torque(self, crank_angle: float) -> float:
+        """N*m, the current model's static torque at ``crank_angle`` (what a holding brake carries)."""
+        return self.law.model.inverse_dynamics(crank_angle, 0.0, 0.0).total
+
     def estimate(self) -> LoadEstimate:
         return self.identifier.estimate()
 

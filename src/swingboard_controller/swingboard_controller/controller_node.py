@@ -1,0 +1,404 @@
+"""The ``controller`` node: a thin rclpy shell around :class:`ModelBasedController`.
+
+On each BoardState (/swingboard/board_state) it computes a TorqueCommand from the latest
+TherapySetpoint, and publishes ControllerState (tracking errors, torque breakdown) beside it. It
+gives zero torque, with the reason in ControllerState and an event on /swingboard/events, while:
+the board state is older than ``max_state_age`` (a watchdog timer also covers board states that
+stop arriving), no fresh setpoint is present, the SafetyStatus is not OK/WARN or is stale (stamp
+age or sequence not advancing within ``safety_timeout``), or the drive is not in Operation enabled.
+Sustained patient resistance calls /swingboard/session/load_reversal (async, never blocking).
+Parameters: docs/controller.md and config/controller.yaml.
+"""
+from __future__ import annotations
+
+import math
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.node import Node
+from rcl_interfaces.msg import SetParametersResult
+from std_msgs.msg import String
+from swingboard_common import names, qos
+from swingboard_common.entry import run_node
+from swingboard_common.parameters import ParameterSpec, declare_parameters, validate_choices
+from swingboard_dynamics import ConfigError, LinkageDynamics, PatientLoad, default_config, load_config
+from swingboard_msgs.msg import (BoardState, ControllerState, LoadEstimate, SafetyStatus, TherapySetpoint,
+                                 TorqueCommand)
+from swingboard_msgs.srv import Command
+
+from .control_law import MODES, ControlSettings, PidGains, Reference
+from .interaction import InteractionSettings
+from .load_identification import IdentificationSettings
+from .model_based_controller import INTERACTION_SOURCES, BoardSample, ModelBasedController
+
+PROFILES = ("head", "arm")
+
+PARAMETERS = [
+    ParameterSpec("linkage_config", "", "path to the linkage design YAML; empty = swingboard_dynamics' "
+                  "shipped defaults (= config/linkage.yaml)", read_only=True),
+    ParameterSpec("mode", "ff_pid", "control law: ff_pid (feed-forward + PID), pid_only, ff_only; "
+                  "changes are blended over transition_time", choices=MODES),
+    ParameterSpec("proportional_gain", 68.0, "N*m/rad at the crank on the crank angle error", 0.0, 1e4),
+    ParameterSpec("integral_gain", 128.0, "N*m/(rad*s) at the crank on the integrated angle error", 0.0, 1e5),
+    ParameterSpec("derivative_gain", 7.2, "N*m*s/rad at the crank on the velocity error", 0.0, 1e3),
+    ParameterSpec("derivative_filter_time", 0.002, "s, time constant of the low-pass on the velocity "
+                  "error (0 = none)", 0.0, 0.1),
+    ParameterSpec("integral_limit", 10.0, "N*m, bound of the integral part", 0.0, 200.0),
+    ParameterSpec("torque_limit", 0.0, "N*m at the crank, command bound; 0 = the motor's peak torque "
+                  "through the reducer; more than that is refused", 0.0, 1e4),
+    ParameterSpec("torque_rate_limit", 2000.0, "N*m/s at the crank, bound of the command's rate", 1.0, 1e6),
+    ParameterSpec("transition_time", 0.2, "s, bumpless blend on enable and on gain or mode changes",
+                  0.0, 5.0),
+    ParameterSpec("max_time_step", 0.003, "s, longest measured step the integral/filter/rate limit "
+                  "advance by (a missed cycle never kicks)", 0.0005, 0.05),
+    ParameterSpec("max_state_age", 0.02, "s, older board state -> zero torque", 0.002, 1.0),
+    ParameterSpec("setpoint_timeout", 0.05, "s, older setpoint -> zero torque", 0.002, 1.0),
+    ParameterSpec("safety_timeout", 0.1, "s, SafetyStatus older (stamp or last sequence change) -> zero "
+                  "torque", 0.01, 2.0),
+    ParameterSpec("watchdog_period", 0.01, "s, period of the board-state watchdog timer", 0.001, 0.5,
+                  read_only=True),
+    ParameterSpec("head_load_mass", 4.5, "kg, patient head on the head-rest board (profile head)", 0.0, 30.0),
+    ParameterSpec("head_load_distance", 0.40, "m, head centre of mass from D along the rocker", 0.0, 1.5),
+    ParameterSpec("arm_load_mass", 3.0, "kg, patient arm on the arm-rest board (profile arm)", 0.0, 30.0),
+    ParameterSpec("arm_load_distance", 0.35, "m, arm centre of mass from D along the rocker", 0.0, 1.5),
+    ParameterSpec("adaptation_enabled", False, "use the online load estimate in the feed-forward"),
+    ParameterSpec("identification_memory_time", 20.0, "s, forgetting time constant of the load "
+                  "estimate", 1.0, 3600.0),
+    ParameterSpec("excitation_threshold", 0.3, "N*m, RMS torque the recent motion must show in two "
+                  "load directions before the estimate moves", 0.0, 10.0),
+    ParameterSpec("interaction_threshold", 3.0, "N*m at the crank, patient interaction torque counted "
+                  "as resistance", 0.1, 100.0),
+    ParameterSpec("interaction_hold_time", 0.3, "s, resistance this long -> load reversal", 0.0, 10.0),
+    ParameterSpec("interaction_filter_time", 0.02, "s, low-pass on the interaction torque", 0.0, 1.0),
+    ParameterSpec("interaction_cooldown", 5.0, "s, shortest time between two load reversals", 0.0, 600.0),
+    ParameterSpec("interaction_torque_source", "measured", "torque compared with the model: the drive's "
+                  "measured torque or the commanded one", choices=INTERACTION_SOURCES),
+    ParameterSpec("load_reversal_enabled", True, "request a load reversal on sustained resistance"),
+    ParameterSpec("load_estimate_period", 0.1, "s, period of LoadEstimate", 0.01, 10.0, read_only=True),
+]
+SPECS = {spec.name: spec for spec in PARAMETERS}
+
+
+def stamp_seconds(stamp) -> float:
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
+def build_parts(values: dict, crank_torque_limit: float, gyration_radius_sq: float) -> dict:
+    """Law, detector and identification settings and the two loads from parameter values.
+
+    Raises ValueError with the reason when a value or a combination is not acceptable.
+    """
+    torque_limit = values["torque_limit"] or crank_torque_limit
+    if torque_limit > crank_torque_limit + 1e-9:
+        raise ValueError(f"torque_limit {torque_limit} N*m exceeds the motor's peak torque through the "
+                         f"reducer, {crank_torque_limit:.2f} N*m")
+    gains = PidGains(values["proportional_gain"], values["integral_gain"], values["derivative_gain"])
+    gains.validate()
+    settings = ControlSettings(
+        torque_limit=torque_limit, torque_rate_limit=values["torque_rate_limit"],
+        integral_limit=values["integral_limit"], derivative_filter_time=values["derivative_filter_time"],
+        max_time_step=values["max_time_step"], max_state_age=values["max_state_age"],
+        transition_time=values["transition_time"])
+    settings.validate()
+    interaction = InteractionSettings(
+        threshold=values["interaction_threshold"], hold_time=values["interaction_hold_time"],
+        filter_time=values["interaction_filter_time"], cooldown=values["interaction_cooldown"])
+    interaction.validate()
+    identification = IdentificationSettings(memory_time=values["identification_memory_time"],
+                                            excitation_threshold=values["excitation_threshold"])
+    identification.validate()
+    loads = {}
+    for profile in PROFILES:
+        mass = values[f"{profile}_load_mass"]
+        loads[profile] = PatientLoad(mass=mass, distance=values[f"{profile}_load_distance"],
+                                     inertia=mass * gyration_radius_sq)
+    return {"gains": gains, "settings": settings, "interaction": interaction,
+            "identification": identification, "loads": loads}
+
+
+class ControllerNode(Node):
+    """Model-based crank torque controller (see the module docstring)."""
+
+    def __init__(self, context=None, **kwargs):
+        super().__init__(names.CONTROLLER, context=context, **kwargs)
+        self._values = declare_parameters(self, PARAMETERS)
+        path = self._values["linkage_config"]
+        try:
+            config = load_config(path) if path else default_config()
+        except (ConfigError, OSError) as error:
+            raise ValueError(f"linkage_config {path!r}: {error}") from None
+        self._dynamics = LinkageDynamics(config)
+        nominal = config.load
+        self._gyration_radius_sq = nominal.inertia / nominal.mass if nominal.mass > 0.0 else 0.0
+        parts = build_parts(self._values, self._dynamics.crank_torque_limit, self._gyration_radius_sq)
+        self._loads = parts["loads"]
+        self._profile = "head"
+        self._controller = self._make_controller(parts)
+
+        self._setpoint = None            # (msg, received monotonic)
+        self._safety = None              # (level, stamp s, received monotonic, sequence changed at)
+        self._last_sequence = None
+        self._last_board = None          # (stamp s, received monotonic)
+        self._drive_applying = False
+        self._reason_key = None
+        self._counts = {"cycles": 0, "zero_torque": 0, "saturated": 0, "load_reversals": 0}
+
+        self._torque_pub = self.create_publisher(TorqueCommand, names.TORQUE_COMMAND, qos.CONTROL)
+        self._state_pub = self.create_publisher(ControllerState, names.CONTROLLER_STATE, qos.CONTROL)
+        self._estimate_pub = self.create_publisher(LoadEstimate, names.LOAD_ESTIMATE, qos.LATCHED)
+        self._events_pub = self.create_publisher(String, names.EVENTS, qos.STATUS)
+        self._diagnostics_pub = self.create_publisher(DiagnosticArray, names.DIAGNOSTICS, qos.STATUS)
+        self.create_subscription(BoardState, names.BOARD_STATE, self._on_board_state, qos.CONTROL)
+        self.create_subscription(TherapySetpoint, names.SETPOINT, self._on_setpoint, qos.CONTROL)
+        self.create_subscription(SafetyStatus, names.SAFETY_STATUS, self._on_safety, qos.STATUS)
+        self._reversal_client = self.create_client(Command, names.LOAD_REVERSAL)
+        self.create_timer(self._values["watchdog_period"], self._watchdog)
+        self.create_timer(self._values["load_estimate_period"], self._publish_estimate)
+        self.create_timer(1.0, self._publish_diagnostics)
+        self.add_on_set_parameters_callback(self._validate_parameters)
+        self.add_post_set_parameters_callback(self._apply_parameters)
+        self._event(f"controller: started, mode {self._values['mode']}, torque limit "
+                    f"{parts['settings'].torque_limit:.2f} N*m, adaptation "
+                    f"{'on' if self._values['adaptation_enabled'] else 'off'}")
+
+    def _make_controller(self, parts) -> ModelBasedController:
+        values = self._values
+        return ModelBasedController(
+            self._dynamics, self._loads[self._profile], parts["gains"], parts["settings"], values["mode"],
+            identification=parts["identification"], interaction=parts["interaction"],
+            adaptation_enabled=values["adaptation_enabled"],
+            adaptation_period=values["load_estimate_period"],
+            interaction_source=values["interaction_torque_source"])
+
+    # ----- parameters -----
+    def _validate_parameters(self, parameters) -> SetParametersResult:
+        result = validate_choices(SPECS, parameters)
+        if not result.successful:
+            return result
+        candidate = dict(self._values)
+        for parameter in parameters:
+            if parameter.name in SPECS:
+                value = parameter.value
+                if isinstance(SPECS[parameter.name].default, float) and isinstance(value, int) \
+                        and not isinstance(value, bool):
+                    value = float(value)
+                if not isinstance(value, type(SPECS[parameter.name].default)):
+                    return SetParametersResult(successful=False,
+                                               reason=f"{parameter.name} must be a "
+                                                      f"{type(SPECS[parameter.name].default).__name__}")
+                candidate[parameter.name] = value
+        try:
+            build_parts(candidate, self._dynamics.crank_torque_limit, self._gyration_radius_sq)
+        except ValueError as error:
+            return SetParametersResult(successful=False, reason=str(error))
+        return SetParametersResult(successful=True)
+
+    def _apply_parameters(self, parameters) -> None:
+        changed = []
+        for parameter in parameters:
+            if parameter.name in SPECS:
+                value = parameter.value
+                if isinstance(SPECS[parameter.name].default, float) and isinstance(value, int):
+                    value = float(value)
+                if self._values[parameter.name] != value:
+                    changed.append(f"{parameter.name}={value}")
+                self._values[parameter.name] = value
+        if not changed:
+            return
+        parts = build_parts(self._values, self._dynamics.crank_torque_limit, self._gyration_radius_sq)
+        controller = self._controller
+        controller.law.set_settings(parts["settings"])
+        controller.law.set_gains(parts["gains"])          # bumpless: blended over transition_time
+        controller.law.set_mode(self._values["mode"])
+        controller.detector.set_settings(parts["interaction"])
+        controller.interaction_source = self._values["interaction_torque_source"]
+        if parts["identification"] != controller.identifier.settings:
+            controller.identifier.set_settings(parts["identification"])
+        controller.set_adaptation(self._values["adaptation_enabled"])
+        if parts["loads"][self._profile] != self._loads[self._profile]:
+            controller.set_load(parts["loads"][self._profile])
+        self._loads = parts["loads"]
+        self._event("controller: parameters set: " + ", ".join(changed))
+
+    # ----- inputs -----
+    def _on_setpoint(self, msg: TherapySetpoint) -> None:
+        self._setpoint = (msg, time.monotonic())
+        if msg.profile in PROFILES and msg.profile != self._profile:
+            self._profile = msg.profile
+            self._controller.set_load(self._loads[msg.profile])
+            load = self._loads[msg.profile]
+            self._event(f"controller: profile {msg.profile}: nominal load {load.mass:.2f} kg at "
+                        f"{load.distance:.3f} m")
+
+    def _on_safety(self, msg: SafetyStatus) -> None:
+        received = time.monotonic()
+        changed_at = received if msg.sequence != self._last_sequence else (
+            self._safety[3] if self._safety else None)
+        self._last_sequence = msg.sequence
+        self._safety = (msg.level, stamp_seconds(msg.header.stamp), received, changed_at)
+
+    def _now(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def _inhibit_reason(self, now: float, monotonic: float, board: BoardState) -> str:
+        timeout = self._values["safety_timeout"]
+        if self._safety is None:
+            return "no safety status received"
+        level, stamp, received, changed_at = self._safety
+        if not (monotonic - received < timeout and abs(now - stamp) < timeout):
+            return f"safety status stale (older than {timeout * 1e3:.0f} ms)"
+        if changed_at is None or monotonic - changed_at >= timeout:
+            return f"safety status sequence not advancing for {timeout * 1e3:.0f} ms"
+        if level not in (SafetyStatus.LEVEL_OK, SafetyStatus.LEVEL_WARN):
+            return "safety status STOP"
+        if self._setpoint is None:
+            return "no setpoint received"
+        setpoint, setpoint_received = self._setpoint
+        setpoint_timeout = self._values["setpoint_timeout"]
+        if not (monotonic - setpoint_received < setpoint_timeout
+                and abs(now - stamp_seconds(setpoint.header.stamp)) < setpoint_timeout):
+            return f"setpoint stale (older than {setpoint_timeout * 1e3:.0f} ms)"
+        if board.drive_state != BoardState.DRIVE_OPERATION_ENABLED:
+            return f"drive not in operation enabled (state {board.drive_state})"
+        return ""
+
+    def _on_board_state(self, msg: BoardState) -> None:
+        now, monotonic = self._now(), time.monotonic()
+        stamp = stamp_seconds(msg.header.stamp)
+        self._last_board = (stamp, monotonic)
+        reason = self._inhibit_reason(now, monotonic, msg)
+        setpoint = self._setpoint[0] if self._setpoint else None
+        if reason:
+            result = self._controller.inhibit(reason)
+        else:
+            # Where torque starts on enable: what the drive applies, or (brake was holding) the
+            # model's holding torque, so releasing the brake does not let the board sag.
+            applied = (msg.commanded_torque if self._drive_applying
+                       else self._controller.holding_torque(msg.crank_angle))
+            sample = BoardSample(stamp, msg.crank_angle, msg.crank_velocity, msg.crank_acceleration,
+                                 msg.measured_torque, applied)
+            reference = Reference(setpoint.crank_angle, setpoint.crank_velocity, setpoint.crank_acceleration)
+            result = self._controller.step(reference, sample, now)
+        self._drive_applying = (msg.drive_state == BoardState.DRIVE_OPERATION_ENABLED
+                                and msg.inhibit_flags == 0)
+        board_error = setpoint.board_angle - msg.board_angle if setpoint is not None else 0.0
+        self._publish(result, board_error)
+
+    def _watchdog(self) -> None:
+        max_age = self._values["max_state_age"]
+        if self._last_board is None:
+            reason = "no board state received"
+        else:
+            stamp, received = self._last_board
+            age = max(self._now() - stamp, time.monotonic() - received)
+            if age <= max_age:
+                return
+            reason = f"board state stale: age {age * 1e3:.1f} ms > {max_age * 1e3:.1f} ms"
+        self._publish(self._controller.inhibit(reason), 0.0)
+
+    # ----- outputs -----
+    def _publish(self, result, board_angle_error: float) -> None:
+        output = result.output
+        now_msg = self.get_clock().now().to_msg()
+        mode = self._controller.law.mode
+        command = TorqueCommand()
+        command.header.stamp = now_msg
+        command.torque = output.torque
+        command.feedforward_torque = output.feedforward_torque
+        command.feedback_torque = output.feedback_torque
+        command.saturated = output.saturated
+        command.source = f"controller/{mode}" if output.torque_given else "controller/zero_torque"
+        self._torque_pub.publish(command)
+
+        state = ControllerState()
+        state.header.stamp = now_msg
+        state.mode = mode
+        state.crank_angle_error = output.crank_angle_error
+        state.crank_velocity_error = output.crank_velocity_error
+        state.board_angle_error = board_angle_error
+        breakdown = output.breakdown
+        if breakdown is not None:
+            state.inertial_torque = breakdown.inertial
+            state.gravity_torque = breakdown.gravity
+            state.damping_torque = breakdown.damping
+            state.spring_torque = breakdown.spring
+            state.friction_torque = breakdown.friction
+            state.coulomb_torque = breakdown.coulomb
+        state.proportional_torque = output.proportional_torque
+        state.integral_torque = output.integral_torque
+        state.derivative_torque = output.derivative_torque
+        if result.interaction is not None:
+            state.interaction_torque = result.interaction.filtered_torque
+        state.zero_torque_reason = output.zero_torque_reason
+        self._state_pub.publish(state)
+
+        self._counts["cycles"] += 1
+        self._counts["saturated"] += output.saturated
+        self._counts["zero_torque"] += not output.torque_given
+        key = output.zero_torque_reason.split(":")[0].split(" (")[0]
+        if key != self._reason_key:
+            self._reason_key = key
+            self._event(f"controller: zero torque: {output.zero_torque_reason}" if key
+                        else f"controller: torque on ({mode})")
+        if result.interaction is not None and result.interaction.reversal_requested:
+            self._request_load_reversal(result.interaction.reason)
+
+    def _request_load_reversal(self, reason: str) -> None:
+        if not self._values["load_reversal_enabled"]:
+            self._event(f"controller: {reason} (load reversal disabled)")
+            return
+        self._counts["load_reversals"] += 1
+        if not self._reversal_client.service_is_ready():
+            self._event(f"controller: {reason}; load reversal service {names.LOAD_REVERSAL} not available")
+            return
+        self._event(f"controller: {reason}; requesting load reversal")
+        future = self._reversal_client.call_async(Command.Request(reason=reason))
+        future.add_done_callback(self._on_reversal_response)
+
+    def _on_reversal_response(self, future) -> None:
+        try:
+            response = future.result()
+        except Exception as error:  # the call itself failed: say so, never raise in the executor
+            self._event(f"controller: load reversal call failed: {error}")
+            return
+        self._event("controller: load reversal accepted" if response.success
+                    else f"controller: load reversal refused: {response.message}")
+
+    def _publish_estimate(self) -> None:
+        estimate = self._controller.estimate()
+        msg = LoadEstimate()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.enabled = self._controller.adaptation_enabled
+        msg.excited = estimate.excited
+        load = estimate.load
+        msg.mass = load.mass if load is not None else math.nan
+        msg.com_distance = load.distance if load is not None else math.nan
+        msg.mass_stddev = estimate.mass_stddev
+        msg.com_distance_stddev = estimate.distance_stddev
+        msg.residual_rms = estimate.residual_rms
+        self._estimate_pub.publish(msg)
+
+    def _publish_diagnostics(self) -> None:
+        output_reason = self._reason_key or ""
+        status = DiagnosticStatus(name=f"{self.get_name()}: control", hardware_id="swingboard")
+        status.level = DiagnosticStatus.WARN if output_reason else DiagnosticStatus.OK
+        status.message = f"zero torque: {output_reason}" if output_reason else "torque on"
+        status.values = [KeyValue(key=key, value=str(value)) for key, value in self._counts.items()]
+        status.values.append(KeyValue(key="mode", value=self._controller.law.mode))
+        status.values.append(KeyValue(key="profile", value=self._profile))
+        load = self._controller.model_load
+        status.values.append(KeyValue(key="feedforward_load", value=f"{load.mass:.2f} kg at {load.distance:.3f} m"))
+        array = DiagnosticArray(status=[status])
+        array.header.stamp = self.get_clock().now().to_msg()
+        self._diagnostics_pub.publish(array)
+
+    def _event(self, text: str) -> None:
+        self.get_logger().info(text)
+        self._events_pub.publish(String(data=text))
+
+
+def main(args=None) -> int:
+    return run_node(ControllerNode, args)
+
+
+__all__ = ["ControllerNode", "PARAMETERS", "build_parts", "main"]
