@@ -401,8 +401,8 @@ def diagnostics(node: DriverNode) -> list[DiagnosticStatus]:
     faults = master.faults
     state_level = DiagnosticStatus.ERROR if faults else (
         DiagnosticStatus.WARN if stack.fallback_reason else DiagnosticStatus.OK)
-    state_message = (stack.fallback_reason or "") + ("; ".join(faults.texts()) if faults else
-                                                    (output.drive_state.name if output else "no cycle yet"))
+    state_message = "; ".join(filter(None, [stack.fallback_reason] + (faults.texts() if faults else [
+        output.drive_state.name if output else "no cycle yet"])))
     return [
         status("cycle timing", DiagnosticStatus.OK if timing["on_time_fraction"] > 0.9 else DiagnosticStatus.WARN,
                f"work p99 {timing['work_p99'] * 1e6:.0f} us, {timing['on_time_fraction'] * 100:.1f} % on time",

@@ -324,7 +324,7 @@ class EmulatedDrive:
             model.clear_fault_cause()
 
     def _fault(self, code: int):
-        logger.warning("emulated drive: fault 0x%04X", code)
+        logger.info("emulated drive: fault 0x%04X", code)
         self.model.raise_fault(code, persistent=code in (EMCY_HEARTBEAT, EMCY_RPDO_TIMEOUT))
         self._send_emcy(code)
 
