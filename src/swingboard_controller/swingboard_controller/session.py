@@ -107,6 +107,7 @@ class Session:
         self.events: list[str] = []
         self.last_event = ""
         self._measured: float | None = None
+        self._bad_measurement = False
         self._safety_stop: bool | None = None
         self._hold: Reference | None = None
         self._clock: ProfileClock | None = None
@@ -127,7 +128,13 @@ class Session:
 
     # ------------------------------------------------------------------ inputs
     def observe_board(self, crank_angle: float) -> None:
-        """Latest measured (unwrapped) crank angle from BoardState."""
+        """Latest measured (unwrapped) crank angle from BoardState; a non-finite one is ignored."""
+        if not math.isfinite(crank_angle):
+            if not self._bad_measurement:
+                self._event(f"ignored a non-finite measured crank angle ({crank_angle!r})")
+            self._bad_measurement = True
+            return
+        self._bad_measurement = False
         self._measured = float(crank_angle)
         if self._hold is None or self.state == FAULTED or (self.state == IDLE and self._safety_stop):
             self._hold = self._reference_at_rest(self._measured)

@@ -101,6 +101,7 @@ class TrajectoryGeneratorNode(Node):
         self._rate_window = (self._now(), 0)
         self._achieved_rate = 0.0
         self._apply_later: list[Parameter] = []
+        self._apply_timer = None
         self._control_period = 1.0 / self._base["control_rate"]
         self.create_timer(self._control_period, self._on_control_tick)
         self.create_timer(1.0 / self._base["status_rate"], self._publish_status)
@@ -161,12 +162,14 @@ class TrajectoryGeneratorNode(Node):
             self._apply_later = [Parameter(name, value=value) for name, value in changes.items()
                                  if name not in asked and self.get_parameter(name).value != value]
             if self._apply_later:  # a profile or preset set further parameters: show them
+                if self._apply_timer is not None:
+                    self.destroy_timer(self._apply_timer)
                 self._apply_timer = self.create_timer(0.0, self._apply_deferred)
         return SetParametersResult(successful=result.success, reason=result.message)
 
     def _apply_deferred(self) -> None:
-        self._apply_timer.cancel()
         self.destroy_timer(self._apply_timer)
+        self._apply_timer = None
         pending, self._apply_later = self._apply_later, []
         self.set_parameters_atomically(pending)
 

@@ -191,6 +191,15 @@ def test_start_is_refused_without_board_state_or_safety_ok():
     assert session.start(0.0).success and session.state == sm.WARMUP
 
 
+def test_a_non_finite_measurement_is_ignored_with_one_event():
+    session = new_session(crank_angle=2.0)
+    for bad in (float("nan"), float("inf"), float("nan")):
+        session.observe_board(bad)
+    assert session.sample(0.0).crank_angle == 2.0
+    assert session.drain_events() == ["ignored a non-finite measured crank angle (nan)"]
+    assert session.start(0.0).success and session.sample(0.0).crank_angle == pytest.approx(2.0)
+
+
 def test_idle_holds_the_measured_position_until_start_then_moves_smoothly_from_it():
     session = new_session(crank_angle=2.2)
     first = session.sample(0.0)
