@@ -435,3 +435,27 @@ def test_a_profile_beyond_the_limits_is_rejected_naming_the_limit():
     assert "board point E speed" in reason and "exceeds the limit 1 m/s" in reason
     reason = session.check_settings(fast(max_board_point_jerk=0.5, board_speed_deg_s=30.0))
     assert "jerk" in reason
+
+
+def boundary_times(session, until, change_at=None, change=None):
+    """Wall times at which a new cycle begins (phase TO_FLEXION with a new cycle index)."""
+    times, cycle = [], 0
+    for t in np.arange(0.0, until, 1e-3):
+        if change_at is not None and abs(t - change_at) < 5e-4:
+            assert session.update_settings(change).success
+        point = session.sample(t)
+        if point.cycle != cycle and point.phase == mp.PHASE_TO_FLEXION:
+            times.append(round(float(t), 3))
+            cycle = point.cycle
+    return times
+
+
+@pytest.mark.parametrize("change", [dict(board_speed_deg_s=25.0), dict(hold_flexion=1.5),
+                                    dict(hold_extension=0.0)])
+def test_speed_and_hold_changes_apply_at_the_next_cycle_boundary(change):
+    base = dict(warmup_start_fraction=1.0, cycles=0)
+    unchanged = boundary_times(new_session(fast(**base), begin=True), 20.0)
+    changed = boundary_times(new_session(fast(**base), begin=True), 20.0, change_at=unchanged[1] + 0.2,
+                             change=fast(**base, **change))
+    assert changed[:3] == unchanged[:3]          # the cycle running at the change keeps its timing
+    assert changed[3] != unchanged[3]            # the next one has the new timing
