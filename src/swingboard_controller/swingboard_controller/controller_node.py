@@ -64,7 +64,7 @@ PARAMETERS = [
     ParameterSpec("adaptation_enabled", False, "use the online load estimate in the feed-forward"),
     ParameterSpec("identification_memory_time", 20.0, "s, forgetting time constant of the load "
                   "estimate", 1.0, 3600.0),
-    ParameterSpec("excitation_threshold", 0.3, "N*m, RMS torque the recent motion must show in two "
+    ParameterSpec("excitation_threshold", 0.1, "N*m, RMS torque the recent motion must show in two "
                   "load directions before the estimate moves", 0.0, 10.0),
     ParameterSpec("interaction_threshold", 3.0, "N*m at the crank, patient interaction torque counted "
                   "as resistance", 0.1, 100.0),

@@ -60,7 +60,7 @@ class IdentificationSettings:
 
     memory_time: float = 20.0
     excitation_time: float = 2.0
-    excitation_threshold: float = 0.3
+    excitation_threshold: float = 0.1
     min_excited_directions: int = 2
     min_interval: float = 0.01
     mass_uncertainty: float = 0.5
