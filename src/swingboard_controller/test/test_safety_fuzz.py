@@ -148,3 +148,37 @@ def test_an_armed_monitor_stops_on_any_bad_or_out_of_order_sample_and_stays_stop
         verdict = monitor.board_state(BoardSample(now + 20.0, rest, 0.0, 0.0, dynamics.feedforward_torque(rest, 0, 0)),
                                       now)
         assert verdict.level == LEVEL_STOP
+
+
+@settings(max_examples=15, deadline=None, database=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(amplitude=st.floats(min_value=0.0, max_value=2.0), frequency=st.floats(min_value=0.05, max_value=1.0),
+       spin_velocity=st.sampled_from([0.0, 0.0, 1.0, -2.0]), start=st.floats(min_value=-10.0, max_value=10.0),
+       delays=st.lists(st.floats(min_value=0.0, max_value=0.0005), min_size=50, max_size=50))
+def test_smooth_motion_within_the_limits_never_stops(model, amplitude, frequency, spin_velocity, start, delays):
+    """The converse: good data never give a STOP (no false trips from the plausibility checks)."""
+    from hypothesis import assume
+
+    linkage, dynamics = model
+    omega = 2.0 * math.pi * frequency
+    limits = SafetyLimits.defaults()
+    samples = []
+    for step in range(800):
+        t = step * 0.001
+        q = start + spin_velocity * t + amplitude * math.sin(omega * t)
+        qd = spin_velocity + amplitude * omega * math.cos(omega * t)
+        qdd = -amplitude * omega ** 2 * math.sin(omega * t)
+        _, velocity, acceleration = linkage.board_point_motion(q, qd, qdd)
+        torque = dynamics.feedforward_torque(q, qd, qdd)
+        assume(math.hypot(*velocity[:2]) < 0.9 * limits.max_board_speed)
+        assume(math.hypot(*acceleration[:2]) < 0.9 * limits.max_board_acceleration)
+        assume(abs(torque) < 0.9 * limits.max_commanded_torque)
+        samples.append((t, q, qd, qdd, torque, float(linkage.board_angle(q))))
+    monitor = SafetyMonitor(limits, linkage, dynamics)
+    for index, (t, q, qd, qdd, torque, board_angle) in enumerate(samples):
+        now = 100.0 + t + delays[index % len(delays)]
+        stamp = 50.0 + t
+        monitor.board_state(BoardSample(stamp, q, qd, qdd, torque, commanded_torque=torque), now)
+        monitor.setpoint(SetpointSample(stamp, q, qd, qdd, board_angle), now)
+        verdict = monitor.torque_command(TorqueSample(stamp, torque, feedforward_torque=torque), now)
+        assert verdict.level != LEVEL_STOP, (t, verdict.describe())
+    assert monitor.armed
