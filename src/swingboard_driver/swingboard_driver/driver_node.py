@@ -8,9 +8,11 @@ from __future__ import annotations
 
 import math
 import os
+import sys
 import time
 
 import rclpy
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
@@ -18,7 +20,6 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 from swingboard_common import names, qos
-from swingboard_common.entry import run_node
 from swingboard_common.parameters import ParameterSpec, declare_parameters, validate_choices
 from swingboard_msgs.msg import BoardState, SafetyStatus, TherapySetpoint, TorqueCommand
 
@@ -203,6 +204,7 @@ class DriverNode(LifecycleNode):
         return TransitionCallbackReturn.SUCCESS
 
     def destroy_node(self):
+        self._stop_motion()                  # a process ending on SIGINT/SIGTERM stops the crank first
         self._release()
         super().destroy_node()
 
@@ -238,8 +240,13 @@ class DriverNode(LifecycleNode):
     # -- the cycle (cyclic thread) ------------------------------------------------------------------
     def _cycle(self, now: float):
         output = self._master.cycle(now, self._gate.evaluate(now, time.time()))
-        if self.context.ok():                 # not while the process shuts down
+        try:
             self._publish_board_state(output)
+        except Exception:
+            if self.context.ok():
+                raise
+            # SIGINT/SIGTERM shut the context down under this thread: keep cycling (the drive
+            # stays supervised and gets stopped by destroy_node), stop publishing.
 
     def _publish_board_state(self, output):
         stamp = self.get_clock().now().to_msg()
@@ -460,4 +467,26 @@ def _seconds(stamp) -> float:
 
 
 def main(args=None):
-    return run_node(DriverNode, args=args)
+    """The ``driver`` executable: swingboard_common.entry.run_node, except that an error raised by
+    the executor after SIGINT/SIGTERM already shut the context down (an rclpy race: "failed to
+    initialize wait set") is the normal shutdown it is, not a start-up failure."""
+    rclpy.init(args=sys.argv if args is None else args)
+    node = None
+    code = 0
+    try:
+        node = DriverNode()
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except Exception as error:
+        if rclpy.ok():                       # a real failure, not the shutdown race
+            print(f"{names.DRIVER}: error: {error}", file=sys.stderr)
+            code = 1
+    finally:
+        if node is not None:
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+    return code

@@ -1,0 +1,25 @@
+"""The installed ``driver`` executable: starts with autostart on sim_can using the installed EDS,
+publishes BoardState, and ends cleanly (exit 0) on SIGINT."""
+import signal
+
+import pytest
+from swingboard_common import names, qos
+from swingboard_msgs.msg import BoardState
+
+pytestmark = pytest.mark.node
+
+
+def test_driver_executable_runs_and_stops_cleanly(processes, ros_nodes, spin):
+    proc = processes.start(["driver", "--ros-args", "-p", "autostart:=true", "-p", "realtime_priority:=20",
+                            "-p", "rpdo_deadline:=0.25", "-p", "stale_fault_cycles:=200"], name="driver")
+    node = ros_nodes.node("driver_process_probe")
+    received = []
+    node.create_subscription(BoardState, names.BOARD_STATE, received.append, qos.CONTROL)
+    executor = ros_nodes.executor(node)
+    assert spin(executor, lambda: len(received) > 20, 30.0), open(proc.log_path).read()
+    assert received[-1].simulated
+    assert received[-1].drive_state != BoardState.DRIVE_OPERATION_ENABLED   # no safety status: brake on
+    proc.send_signal(signal.SIGINT)
+    assert proc.wait(timeout=10) == 0, open(proc.log_path).read()
+    log = open(proc.log_path).read()
+    assert "Traceback" not in log and "error" not in log, log
