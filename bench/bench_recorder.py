@@ -1,11 +1,11 @@
 """Recorder throughput, drops and CPU at the full rate of the bed.
 
-A publisher process sends what the running system sends - setpoint, torque command, board state
-and controller state at 1 kHz each, safety status at 100 Hz, session status at 10 Hz, one event a
-second - for ``--duration`` seconds (the issue's figure is 10 minutes: ``--duration 600``). The
+Three publisher processes (like driver, controller and trajectory generator) send what the running
+system sends - setpoint, torque command, board state and controller state at 1 kHz each, safety
+status at 100 Hz, session status at 10 Hz, one event a second - for ``--duration`` seconds (the issue's figure is 10 minutes: ``--duration 600``). The
 recorder node runs as its own process (from the source tree); after it is stopped with SIGINT the
 bag is read back with mcap's reader and every topic's message count is compared with what was
-published. CPU is the recorder process's user+system time over the publishing window, as a
+published. CPU is the recorder process's user+system time over 95 % of the publishing window, as a
 share of one core. Baseline in the same run: a bare rclpy process subscribing raw to the same
 topics and discarding the bytes (what receiving alone costs).
 
@@ -35,37 +35,44 @@ from swingboard_msgs.msg import (BoardState, ControllerState, SafetyStatus, Sess
 from std_msgs.msg import String
 from swingboard_common import names
 from swingboard_common.qos import CONTROL, LATCHED, STATUS
-duration, subscribers, out = float(sys.argv[1]), int(sys.argv[2]), sys.argv[3]
+duration, out, group, depth = float(sys.argv[1]), sys.argv[2], sys.argv[3], int(sys.argv[4])
+if depth:   # --publisher-depth: the project's profiles with a deeper writer history
+    from copy import copy
+    CONTROL, STATUS = copy(CONTROL), copy(STATUS)
+    CONTROL.depth = STATUS.depth = depth
+# (type, topic, qos, every n-th 1 kHz tick) per process, as the nodes of the bed publish them
+GROUPS = {
+    "driver": [(BoardState, names.BOARD_STATE, CONTROL, 1)],
+    "controller": [(TorqueCommand, names.TORQUE_COMMAND, CONTROL, 1),
+                   (ControllerState, names.CONTROLLER_STATE, CONTROL, 1),
+                   (SafetyStatus, names.SAFETY_STATUS, STATUS, 10)],
+    "generator": [(TherapySetpoint, names.SETPOINT, CONTROL, 1),
+                  (SessionStatus, names.SESSION_STATUS, LATCHED, 100),
+                  (String, names.EVENTS, STATUS, 1000)],
+}
 rclpy.init()
-node = rclpy.create_node("bench_publisher")
-fast = [(node.create_publisher(t, n, CONTROL), t) for t, n in (
-    (TherapySetpoint, names.SETPOINT), (TorqueCommand, names.TORQUE_COMMAND),
-    (BoardState, names.BOARD_STATE), (ControllerState, names.CONTROLLER_STATE))]
-safety = node.create_publisher(SafetyStatus, names.SAFETY_STATUS, STATUS)
-session = node.create_publisher(SessionStatus, names.SESSION_STATUS, LATCHED)
-events = node.create_publisher(String, names.EVENTS, STATUS)
-every = [p for p, _ in fast] + [safety, session, events]
+node = rclpy.create_node("bench_" + group)
+publishers = [(node.create_publisher(t, topic, qos), t, every) for t, topic, qos, every in GROUPS[group]]
 executor = SingleThreadedExecutor(); executor.add_node(node)
 deadline = time.monotonic() + 30
-while time.monotonic() < deadline and min(p.get_subscription_count() for p in every) < subscribers:
+while time.monotonic() < deadline and min(p.get_subscription_count() for p, _, _ in publishers) < 1:
     executor.spin_once(timeout_sec=0.05)
 time.sleep(1.0)   # let the recorder finish matching (reliable, volatile: nothing sent before is kept)
-counts = {p.topic_name: 0 for p in every}
+counts = {p.topic_name: 0 for p, _, _ in publishers}
 state = {"tick": 0}
 def tick():
     i = state["tick"] = state["tick"] + 1
     stamp = node.get_clock().now().to_msg()
-    for publisher, msg_type in fast:
-        msg = msg_type(); msg.header.stamp = stamp
-        publisher.publish(msg); counts[publisher.topic_name] += 1
-    if i % 10 == 0:
-        msg = SafetyStatus(sequence=i); msg.header.stamp = stamp
-        safety.publish(msg); counts[safety.topic_name] += 1
-    if i % 100 == 0:
-        msg = SessionStatus(state=2, state_name="RUNNING", cycle=i // 3000); msg.header.stamp = stamp
-        session.publish(msg); counts[session.topic_name] += 1
-    if i % 1000 == 0:
-        events.publish(String(data=f"bench event {i}")); counts[events.topic_name] += 1
+    for publisher, msg_type, every in publishers:
+        if i % every:
+            continue
+        msg = msg_type()
+        if hasattr(msg, "header"):
+            msg.header.stamp = stamp
+        else:
+            msg.data = f"bench event {i}"
+        publisher.publish(msg)
+        counts[publisher.topic_name] += 1
 node.create_timer(0.001, tick)
 start = time.monotonic()
 print("PUBLISHING", flush=True)
@@ -92,7 +99,6 @@ def discover():
         if topic.startswith("/swingboard/") and topic not in subscriptions:
             pkg, ns, name = types[0].split("/")
             msg_type = getattr(importlib.import_module(f"{pkg}.{ns}"), name)
-            qos = RECORDER if topic != "/swingboard/session_status" else 1
             subscriptions[topic] = node.create_subscription(msg_type, topic, count, RECORDER, raw=True)
 node.create_timer(0.5, discover)
 import os
@@ -125,24 +131,31 @@ def environment() -> dict:
     return env
 
 
-def measure(subscriber_argv: list[str], duration: float, work: pathlib.Path, label: str) -> dict:
-    """Run the publisher against one subscriber process; returns counts and CPU of the subscriber."""
+def measure(subscriber_argv: list[str], duration: float, work: pathlib.Path, label: str,
+            publisher_depth: int = 0) -> dict:
+    """Run the three publishers against one subscriber process; returns counts and its CPU share."""
     env = environment()
     log = open(work / f"{label}.log", "wb")
     subscriber = subprocess.Popen(subscriber_argv, env=env, stdout=log, stderr=subprocess.STDOUT,
                                   start_new_session=True)
-    counts_file = work / f"{label}-published.json"
-    publisher = subprocess.Popen([sys.executable, "-c", PUBLISHER, str(duration), "1", str(counts_file)],
-                                 env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                                 start_new_session=True, text=True)
+    publishers = []
     try:
-        for line in publisher.stdout:
-            if line.startswith("PUBLISHING"):
-                cpu_start, wall_start = cpu_seconds(subscriber.pid), time.monotonic()
-            elif line.startswith("DONE"):
-                cpu_end, wall_end = cpu_seconds(subscriber.pid), time.monotonic()
-                break
-        publisher.wait(timeout=60)
+        for group in ("driver", "controller", "generator"):
+            counts_file = work / f"{label}-{group}.json"
+            publishers.append((subprocess.Popen(
+                [sys.executable, "-c", PUBLISHER, str(duration), str(counts_file), group,
+                 str(publisher_depth)], env=env,
+                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True, text=True),
+                counts_file))
+        for publisher, _ in publishers:
+            for line in publisher.stdout:
+                if line.startswith("PUBLISHING"):
+                    break
+        cpu_start, wall_start = cpu_seconds(subscriber.pid), time.monotonic()
+        time.sleep(0.95 * duration)
+        cpu_end, wall_end = cpu_seconds(subscriber.pid), time.monotonic()
+        for publisher, _ in publishers:
+            publisher.wait(timeout=duration + 60)
     finally:
         subscriber.send_signal(signal.SIGINT)
         try:
@@ -150,11 +163,16 @@ def measure(subscriber_argv: list[str], duration: float, work: pathlib.Path, lab
         except subprocess.TimeoutExpired:
             subscriber.kill()
             subscriber.wait()
-        if publisher.poll() is None:
-            publisher.kill()
+        for publisher, _ in publishers:
+            if publisher.poll() is None:
+                publisher.kill()
         log.close()
-    published = json.loads(counts_file.read_text())
-    return {"published": published["counts"], "elapsed": published["elapsed"],
+    counts, elapsed = {}, 0.0
+    for _, counts_file in publishers:
+        published = json.loads(counts_file.read_text())
+        counts.update(published["counts"])
+        elapsed = max(elapsed, published["elapsed"])
+    return {"published": counts, "elapsed": elapsed,
             "cpu_share": (cpu_end - cpu_start) / (wall_end - wall_start),
             "exit_code": subscriber.returncode}
 
@@ -165,6 +183,8 @@ def main() -> int:
     parser.add_argument("--baseline-duration", type=float, default=20.0,
                         help="s for the bare-subscriber baseline (0 = skip)")
     parser.add_argument("--compression", default="zstd", choices=("zstd", "lz4", "none"))
+    parser.add_argument("--publisher-depth", type=int, default=0,
+                        help="writer history depth of the publishers (0 = the project's QoS, depth 10)")
     args = parser.parse_args()
     sys.path[:0] = [str(p) for p in SOURCES]
     from swingboard_recorder.bag_reader import Bag
@@ -174,7 +194,7 @@ def main() -> int:
         recorder = [sys.executable, "-m", "swingboard_recorder.recorder_node", "--ros-args",
                     "-p", f"output_directory:={work}", "-p", "session_id:=bench",
                     "-p", f"compression:={args.compression}", "-p", "topics:=['/swingboard/*']"]
-        result = measure(recorder, args.duration, work, "recorder")
+        result = measure(recorder, args.duration, work, "recorder", args.publisher_depth)
         recorded: dict[str, int] = {}
         bag = Bag(work / "bench")
         for message in bag.messages():
@@ -182,7 +202,8 @@ def main() -> int:
         size = sum(p.stat().st_size for p in (work / "bench").glob("*.mcap"))
         total_published = sum(result["published"].values())
         total_recorded = sum(recorded.get(t, 0) for t in result["published"])
-        print(f"recorder bench: {args.duration:.0f} s of simulated session, compression {args.compression}")
+        print(f"recorder bench: {args.duration:.0f} s of simulated session, compression {args.compression}, "
+              f"publisher depth {args.publisher_depth or 'project QoS (10)'}")
         print(f"{'topic':34s} {'published':>10s} {'recorded':>10s} {'dropped':>8s}")
         for topic, n in sorted(result["published"].items()):
             print(f"{topic:34s} {n:10d} {recorded.get(topic, 0):10d} {n - recorded.get(topic, 0):8d}")
@@ -193,7 +214,7 @@ def main() -> int:
               f"recorder exit code {result['exit_code']}; problems: {bag.problems or 'none'}")
         if args.baseline_duration > 0:
             baseline = measure([sys.executable, "-c", NULL_SUBSCRIBER], args.baseline_duration, work,
-                               "baseline")
+                               "baseline", args.publisher_depth)
             print(f"baseline (bare raw rclpy subscriber, {args.baseline_duration:.0f} s): "
                   f"{100 * baseline['cpu_share']:.1f} % of one core; recorder/baseline CPU ratio "
                   f"{result['cpu_share'] / max(baseline['cpu_share'], 1e-9):.2f}")

@@ -187,7 +187,9 @@ class RecorderNode(Node):
         """
         write, clock, period = self.writer.write, time.time_ns, self.settings["intake_period"]
         depth = RECORDER.depth
-        while not self._stop_intake.wait(period):
+        stopping = False
+        while not stopping:
+            stopping = self._stop_intake.wait(period)   # after the stop: one last full take
             for topic, subscription in self._sources:
                 handle, msg_type, taken_here = subscription.handle, subscription.msg_type, 0
                 with handle:
