@@ -354,6 +354,11 @@ class Watchdog:
         if self.last_received is None or now > self.last_received:
             self.last_received = now
 
+    def excuse(self, start: float, duration: float) -> None:
+        """Do not count ``duration`` s from ``start`` against this input (the monitor itself stalled)."""
+        if self.last_received is not None and self.last_received <= start:
+            self.last_received += duration
+
     def update(self, now: float) -> CheckResult:
         if self.last_received is None:
             self.result = CheckResult(LEVEL_STOP, f"{self.label} not yet received", math.inf, self.timeout)

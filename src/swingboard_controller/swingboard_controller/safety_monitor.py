@@ -246,10 +246,19 @@ class SafetyMonitor:
         Model with the patient load (``feedforward_torque``), for the interaction torque.
     hard_limits : dict, optional
         Hard ceilings per limit name (read-only config); default: the definitions' ``hard``.
+    stall_threshold : float
+        s; a gap longer than this between two evaluations means the monitor itself did not run
+        (a scheduling stall of its process). That gap is not counted against the input watchdogs:
+        their messages were queued, not missing, and while the monitor is stalled its own
+        heartbeat stops, so the driver and the controller withhold torque anyway. A dead input
+        still trips its watchdog one timeout after the monitor runs again.
     """
 
-    def __init__(self, limits: SafetyLimits, linkage, dynamics, hard_limits: dict[str, float] | None = None):
+    def __init__(self, limits: SafetyLimits, linkage, dynamics, hard_limits: dict[str, float] | None = None,
+                 stall_threshold: float = 0.03):
         self._linkage = linkage
+        self.stall_threshold = stall_threshold
+        self._last_evaluation: float | None = None
         self._dynamics = dynamics
         self.hard_limits = validate_hard_limits(hard_limits or {})
         SafetyLimits.defaults().replaced(dataclasses.asdict(limits), self.hard_limits)  # validates
@@ -407,6 +416,7 @@ class SafetyMonitor:
     # ----------------------------------------------------------------- output
     def evaluate(self, now: float) -> Verdict:
         """Update the watchdogs at ``now``, latch new STOPs, and compose the verdict."""
+        self._excuse_own_stall(now)
         for name, watchdog in self._watchdogs.items():
             self._results[name + "_watchdog"] = watchdog.update(now)
         faults = []
@@ -465,6 +475,15 @@ class SafetyMonitor:
     def _event(self, text: str) -> None:
         self._events.append(text)
         del self._events[:-1000]  # nobody draining must not grow memory without bound
+
+    def _excuse_own_stall(self, now: float) -> None:
+        last = self._last_evaluation
+        if last is None or now > last:
+            self._last_evaluation = now
+        if last is not None and now - last > self.stall_threshold:
+            for watchdog in self._watchdogs.values():
+                watchdog.excuse(last, now - last)
+            self._event(f"monitor did not run for {now - last:.3f} s: not counted against the input watchdogs")
 
     def _plausible(self, name: str, fields: dict[str, float], stamp: float) -> bool:
         """Finite fields and stamps in order; False means the sample must not be used further."""

@@ -97,7 +97,8 @@ class SafetyMonitorNode(Node):
         hard_limits = validate_hard_limits({name[len("hard_"):]: value for name, value in hard.items()})
         values = declare_parameters(self, limit_specs(hard_limits))
         limits = SafetyLimits.defaults().replaced(values, hard_limits)
-        self.monitor = SafetyMonitor(limits, *self._model(base), hard_limits=hard_limits)
+        self.monitor = SafetyMonitor(limits, *self._model(base), hard_limits=hard_limits,
+                                     stall_threshold=3.0 / base["publish_rate"])
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
         self._status_publisher = self.create_publisher(SafetyStatus, names.SAFETY_STATUS, qos.STATUS)

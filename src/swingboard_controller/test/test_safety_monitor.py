@@ -37,8 +37,9 @@ class Bed:
     def board(self, q=None, qd=0.0, qdd=0.0, measured_torque=None, dt=DT, stamp=None, **fields):
         self.t += dt
         q = self.rest_crank_angle if q is None else q
-        if measured_torque is None:
-            measured_torque = self.dynamics.feedforward_torque(q, qd, qdd)
+        if measured_torque is None:  # the model's torque: no interaction (0 for bad data)
+            finite = all(math.isfinite(x) for x in (q, qd, qdd))
+            measured_torque = self.dynamics.feedforward_torque(q, qd, qdd) if finite else 0.0
         sample = BoardSample(self.t if stamp is None else stamp, q, qd, qdd, measured_torque, **fields)
         return self.monitor.board_state(sample, self.t)
 
@@ -345,3 +346,29 @@ def test_events_record_trips_resets_and_limit_changes(model):
     assert any("reset (bus fixed): cleared 300 driver_fault_flags" in e for e in events)
     assert any("limits changed: max_board_speed 1 -> 0.9" in e for e in events)
     assert bed.monitor.drain_events() == []
+
+
+def test_the_monitors_own_stall_is_not_counted_against_the_inputs(model):
+    bed = Bed(model, board_state_timeout=0.05, setpoint_timeout=0.05, torque_command_timeout=0.05).armed()
+    bed.monitor.drain_events()
+    # The monitor's process did not run for 0.3 s; then the queued board state is taken first.
+    verdict = bed.board(dt=0.3)
+    assert verdict.level == LEVEL_OK, verdict.describe()
+    assert any("monitor did not run for 0.300 s" in e for e in bed.monitor.drain_events())
+    # The other queued inputs follow at once: still OK.
+    assert bed.cycle().level == LEVEL_OK
+    # A dead input still trips one timeout after the monitor runs again.
+    start = bed.t
+    while bed.t - start < 0.05 - 2 * DT:
+        bed.board()
+        bed.torque()
+        assert bed.monitor.evaluate(bed.t).level == LEVEL_OK
+    verdict = bed.monitor.evaluate(start + 0.05 + 2 * DT)
+    assert verdict.level == LEVEL_STOP and codes(verdict) == {401}
+
+
+def test_gaps_shorter_than_the_stall_threshold_count_fully(model):
+    bed = Bed(model, board_state_timeout=0.01, setpoint_timeout=0.01, torque_command_timeout=0.01).armed()
+    assert bed.monitor.stall_threshold == 0.03
+    verdict = bed.board(dt=0.02)
+    assert verdict.level == LEVEL_STOP and codes(verdict) == {401, 402}
