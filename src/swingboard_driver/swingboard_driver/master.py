@@ -145,6 +145,7 @@ class DriveMaster:
         self._following_since: float | None = None
         self._following_error = 0.0
         self._enable_started: float | None = None
+        self._waiting_for_mode = False
         self._reset_check_cycle: int | None = None
         self._last_cycle: float | None = None
         self._resumed_at = 0.0
@@ -171,6 +172,7 @@ class DriveMaster:
         while not self._requests.empty():
             request = self._requests.get_nowait()
             request.future.set_result(self._handle(request.kind, now))
+        self._waiting_for_mode = False
         target = self._target(inputs)
         self._track_enable(now, target)
         controlword = self._psm.step(self._state, target)
@@ -347,20 +349,24 @@ class DriveMaster:
             return Target.SWITCH_ON_DISABLED
         if inputs.stop_category == 1:
             return Target.QUICK_STOP if powered else Target.SWITCHED_ON
-        if (inputs.stop_category is not None or inputs.inhibit_flags & INHIBIT_SAFETY_NOT_OK
-                or self._mode_display != MODE_CYCLIC_SYNCHRONOUS_TORQUE):
+        if inputs.stop_category is not None or inputs.inhibit_flags & INHIBIT_SAFETY_NOT_OK:
             return Target.SWITCHED_ON                      # power stage off, brake holds
+        if self._mode_display != MODE_CYCLIC_SYNCHRONOUS_TORQUE:
+            self._waiting_for_mode = True                  # never enable before the mode is CST
+            return Target.SWITCHED_ON
         return Target.OPERATION_ENABLED
 
     def _track_enable(self, now: float, target: Target):
-        if target != Target.OPERATION_ENABLED or self._state == DriveState.OPERATION_ENABLED:
+        wanted = target == Target.OPERATION_ENABLED or self._waiting_for_mode
+        if not wanted or self._state == DriveState.OPERATION_ENABLED:
             self._enable_started = None
             return
         if self._enable_started is None:
             self._enable_started = now
         elif now - self._enable_started > self.supervision.enable_timeout:
             self._latch(Fault.ENABLE_TIMEOUT, f"drive not in Operation enabled after {now - self._enable_started:.3f} s "
-                        f"(limit {self.supervision.enable_timeout:.3f} s), stuck in {self._state.name}", now)
+                        f"(limit {self.supervision.enable_timeout:.3f} s), stuck in {self._state.name}, "
+                        f"mode display {self._mode_display}", now)
 
     @property
     def drive_state(self) -> DriveState:

@@ -257,3 +257,62 @@ def test_halt_is_a_quick_stop_then_disabled(sim_bed):
     assert bed.drive.crank_velocity == 0.0 and not bed.master.faults
     states = [o.drive_state for o in bed.outputs[-3000:]]
     assert DriveState.QUICK_STOP_ACTIVE in states
+
+
+def test_patient_resistance_trips_the_following_window(sim_bed):
+    bed = sim_bed(limits=dict(following_window=0.1, following_time=0.05))
+    bed.enable()
+    start = bed.output.crank_angle
+    bed.inputs = replace(bed.inputs, setpoint_crank_angle=start)
+    bed.emulator.set_patient_torque(-3.0)                   # the patient pushes against the board
+    assert_torque_off(bed, Fault.FOLLOWING_ERROR)
+    assert bed.output.crank_angle < start - 0.1             # it did push the crank back
+    bed.emulator.set_patient_torque(0.0)
+
+
+def test_never_enabled_before_the_mode_is_cst_and_never_halted(sim_bed):
+    bed = sim_bed(limits=dict(enable_timeout=0.3))
+    bed.drive.config.mode_of_operation = 9                  # the drive still reports CSV
+    bed.master.request("enable").result(1.0)
+    bed.command(5.0)
+    assert wait_for(lambda: bed.master.faults.flags & Fault.ENABLE_TIMEOUT, BOUND)
+    words = [o.controlword for o in bed.outputs]
+    assert 0x0F not in words and not any(word & 0x100 for word in words)
+    assert bed.drive.applied_torque == 0.0
+
+
+def test_malformed_rpdo_faults_the_drive(sim_bed):
+    bed = sim_bed()
+    bed.enable()
+    bed.stack.link.network.send_message(pdo.RPDO1_BASE + bed.settings.drive_node_id, b"\x0f\x00\x00")
+    assert_torque_off(bed, Fault.EMCY)
+    assert bed.output.last_emcy_code == 0x8210
+    assert_recovers(bed)
+
+
+def test_candump_log_of_every_frame(tmp_path):
+    """The optional candump log, read back with python-can's own candump reader."""
+    import can
+
+    from swingboard_driver.backends import BackendOptions, dynamics_plant_factory, open_stack
+    from swingboard_driver.can_link import LinkSettings
+    from swingboard_driver.units import DriveScaling
+
+    import pathlib
+    eds = str(pathlib.Path(__file__).resolve().parents[3] / "config" / "eds" / "swingboard_drive.eds")
+    path = tmp_path / "driver.log"
+    stack = open_stack(BackendOptions(backend="sim_can", eds_path=eds, candump_log=str(path)),
+                       LinkSettings(), DriveScaling(131072, 10.0, 1.27), dynamics_plant_factory("", -1.0, 0.0))
+    stack.link.configure()
+    for _ in range(5):
+        stack.link.exchange(0x06, 0, time.monotonic())
+        time.sleep(0.005)
+    stack.close()
+    frames = list(can.CanutilsLogReader(str(path)))
+    ids = [frame.arbitration_id for frame in frames]
+    assert 0x000 in ids and 0x702 in ids                    # NMT reset and the boot-up
+    assert 0x602 in ids and 0x582 in ids                    # SDO configuration both ways
+    assert ids.count(0x080) == 5 and ids.count(0x202) == 5  # SYNC and RPDO1 per exchange
+    assert ids.count(0x182) >= 4 and ids.count(0x282) >= 4  # TPDOs answering them
+    rpdo = [frame for frame in frames if frame.arbitration_id == 0x202][0]
+    assert bytes(rpdo.data) == pdo.pack_rpdo1(0x06, 0)
