@@ -4,8 +4,11 @@ On each BoardState (/swingboard/board_state) it computes a TorqueCommand from th
 TherapySetpoint, and publishes ControllerState (tracking errors, torque breakdown) beside it. It
 gives zero torque, with the reason in ControllerState and an event on /swingboard/events, while:
 the board state is older than ``max_state_age`` (a watchdog timer also covers board states that
-stop arriving), no fresh setpoint is present, the SafetyStatus is not OK/WARN or is stale (stamp
+stop arriving), no setpoint has arrived yet, the SafetyStatus is not OK/WARN or is stale (stamp
 age or sequence not advancing within ``safety_timeout``), or the drive is not in Operation enabled.
+A setpoint that stops arriving once the session ran makes the controller hold the board where it
+is (reference frozen at the measured crank angle, event and WARN diagnostics) rather than drop it;
+the safety monitor decides about the stop.
 Sustained patient resistance calls /swingboard/session/load_reversal (async, never blocking).
 Parameters: docs/controller.md and config/controller.yaml.
 """
@@ -52,7 +55,8 @@ PARAMETERS = [
     ParameterSpec("max_time_step", 0.003, "s, longest measured step the integral/filter/rate limit "
                   "advance by (a missed cycle never kicks)", 0.0005, 0.05),
     ParameterSpec("max_state_age", 0.02, "s, older board state -> zero torque", 0.002, 1.0),
-    ParameterSpec("setpoint_timeout", 0.05, "s, older setpoint -> zero torque", 0.002, 1.0),
+    ParameterSpec("setpoint_timeout", 0.05, "s, older setpoint -> hold the board at the measured "
+                  "position", 0.002, 1.0),
     ParameterSpec("safety_timeout", 0.1, "s, SafetyStatus older (stamp or last sequence change) -> zero "
                   "torque", 0.01, 2.0),
     ParameterSpec("watchdog_period", 0.01, "s, period of the board-state watchdog timer", 0.001, 0.5,
@@ -136,6 +140,7 @@ class ControllerNode(Node):
         self._controller = self._make_controller(parts)
 
         self._setpoint = None            # (msg, received monotonic)
+        self._hold = None                # Reference frozen at the measured position (setpoint stale)
         self._safety = None              # (level, stamp s, received monotonic, sequence changed at)
         self._last_sequence = None
         self._last_board = None          # (stamp s, received monotonic)
@@ -253,11 +258,6 @@ class ControllerNode(Node):
             return "safety status STOP"
         if self._setpoint is None:
             return "no setpoint received"
-        setpoint, setpoint_received = self._setpoint
-        setpoint_timeout = self._values["setpoint_timeout"]
-        if not (monotonic - setpoint_received < setpoint_timeout
-                and abs(now - stamp_seconds(setpoint.header.stamp)) < setpoint_timeout):
-            return f"setpoint stale (older than {setpoint_timeout * 1e3:.0f} ms)"
         if board.drive_state != BoardState.DRIVE_OPERATION_ENABLED:
             return f"drive not in operation enabled (state {board.drive_state})"
         return ""
@@ -277,12 +277,30 @@ class ControllerNode(Node):
                        else self._controller.holding_torque(msg.crank_angle))
             sample = BoardSample(stamp, msg.crank_angle, msg.crank_velocity, msg.crank_acceleration,
                                  msg.measured_torque, applied)
-            reference = Reference(setpoint.crank_angle, setpoint.crank_velocity, setpoint.crank_acceleration)
+            reference = self._reference(now, monotonic, msg)
             result = self._controller.step(reference, sample, now)
         self._drive_applying = (msg.drive_state == BoardState.DRIVE_OPERATION_ENABLED
                                 and msg.inhibit_flags == 0)
-        board_error = setpoint.board_angle - msg.board_angle if setpoint is not None else 0.0
+        if self._hold is not None:
+            board_error = self._dynamics.linkage.board_angle(self._hold.crank_angle) - msg.board_angle
+        else:
+            board_error = setpoint.board_angle - msg.board_angle if setpoint is not None else 0.0
         self._publish(result, board_error)
+
+    def _reference(self, now: float, monotonic: float, board: BoardState) -> Reference:
+        """The setpoint's reference while it is fresh, else a hold at the measured crank angle."""
+        setpoint, received = self._setpoint
+        timeout = self._values["setpoint_timeout"]
+        if monotonic - received < timeout and abs(now - stamp_seconds(setpoint.header.stamp)) < timeout:
+            if self._hold is not None:
+                self._hold = None
+                self._event("controller: setpoint fresh again: following it")
+            return Reference(setpoint.crank_angle, setpoint.crank_velocity, setpoint.crank_acceleration)
+        if self._hold is None:
+            self._hold = Reference(board.crank_angle, 0.0, 0.0)
+            self._event(f"controller: setpoint stale (older than {timeout * 1e3:.0f} ms): holding the "
+                        f"board at crank angle {board.crank_angle:.4f} rad")
+        return self._hold
 
     def _watchdog(self) -> None:
         max_age = self._values["max_state_age"]
@@ -381,8 +399,9 @@ class ControllerNode(Node):
     def _publish_diagnostics(self) -> None:
         output_reason = self._reason_key or ""
         status = DiagnosticStatus(name=f"{self.get_name()}: control", hardware_id="swingboard")
-        status.level = DiagnosticStatus.WARN if output_reason else DiagnosticStatus.OK
-        status.message = f"zero torque: {output_reason}" if output_reason else "torque on"
+        status.level = DiagnosticStatus.WARN if output_reason or self._hold else DiagnosticStatus.OK
+        status.message = (f"zero torque: {output_reason}" if output_reason else
+                          "holding: setpoint stale" if self._hold else "torque on")
         status.values = [KeyValue(key=key, value=str(value)) for key, value in self._counts.items()]
         status.values.append(KeyValue(key="mode", value=self._controller.law.mode))
         status.values.append(KeyValue(key="profile", value=self._profile))

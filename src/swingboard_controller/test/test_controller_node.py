@@ -57,6 +57,7 @@ class BedSimulator(Node):
         self.safety_level = SafetyStatus.LEVEL_OK
         self.safety_sequence_advances = True
         self.publish_board_state = True
+        self.publish_setpoint = True
         self.command = None                 # (torque, received monotonic)
         self.commands = []                  # (monotonic, TorqueCommand)
         self.states = []                    # ControllerState
@@ -114,7 +115,8 @@ class BedSimulator(Node):
         setpoint = TherapySetpoint(crank_angle=q, crank_velocity=qd, crank_acceleration=qdd,
                                    board_angle=b, board_velocity=bd, profile="head")
         setpoint.header.stamp = stamp
-        self._setpoint_pub.publish(setpoint)
+        if self.publish_setpoint:
+            self._setpoint_pub.publish(setpoint)
         if not self.publish_board_state:
             return
         state = BoardState(crank_angle=self.plant.crank_angle, crank_velocity=self.plant.crank_velocity,
@@ -184,6 +186,20 @@ def test_zero_torque_when_board_state_goes_stale(bed, spin):
     simulator.publish_board_state = True
     assert spin(executor, lambda: simulator.recent_commands(0.05) and
                 all(m.source == "controller/ff_pid" for m in simulator.recent_commands(0.05)), 5.0)
+
+
+def test_stale_setpoint_holds_the_board_where_it_is(bed, spin):
+    controller, simulator, executor = bed
+    assert spin(executor, lambda: simulator.plant_time > 1.0, 60.0)
+    simulator.publish_setpoint = False
+    assert spin(executor, lambda: any("holding the board" in e for e in simulator.events), 10.0)
+    held_at = simulator.plant.crank_angle
+    start = simulator.plant_time
+    assert spin(executor, lambda: simulator.plant_time > start + 0.5, 60.0)
+    late = simulator.recent_commands(0.2)
+    assert late and all(msg.source == "controller/ff_pid" for msg in late)      # torque kept on
+    # Still where it was (the reference moved on by ~7 deg of board angle in that time).
+    assert abs(math.degrees(simulator.plant.crank_angle - held_at)) < 0.5
 
 
 @pytest.mark.parametrize("fault", ["stop", "frozen_sequence"])
