@@ -8,6 +8,7 @@ import numpy as np
 
 from .dynamics import LinkageDynamics, Plant
 from .forces import joint_forces, link_stresses
+from .simulate import rk4_against_reference
 from .config import config_from_dict, config_to_dict, deep_merge
 
 TORQUE_PARTS = ('inertial', 'gravity', 'damping', 'spring', 'friction', 'coulomb', 'total')
@@ -229,7 +230,8 @@ def periodicity(dynamics, cycles=4, dt=1e-3, natural_frequency=20.0):
 
 
 def numerical_checks(dynamics, cycle, forces, breakdown):
-    """The model's self-checks: loop closure, Newton-Euler vs Lagrange, energy, periodicity."""
+    """The model's self-checks: loop closure, Newton-Euler vs Lagrange, energy drift,
+    periodicity, and RK4 at 1 ms against an adaptive reference (undriven swing, 3 s)."""
     config = dynamics.config
     d_point = config.ground * np.exp(1j * config.ground_angle)
     closure = max(float(np.max(np.abs(np.abs(cycle['B']) - config.crank))),
@@ -240,4 +242,6 @@ def numerical_checks(dynamics, cycle, forces, breakdown):
         'newton_euler_vs_lagrange_nm': float(np.max(np.abs(forces.crank_torque - breakdown.total))),
         'energy': energy_drift(dynamics),
         'periodicity': periodicity(dynamics),
+        'rk4_vs_adaptive_reference': rk4_against_reference(
+            dynamics, dynamics.linkage.dead_centre_crank_angles()[0] + 1.0, 0.0),
     }

@@ -107,7 +107,9 @@ def _human_report(report):
                      f'Newton-Euler vs Lagrange {checks["newton_euler_vs_lagrange_nm"]:.1e} N m, '
                      f'energy drift {checks["energy"]["per_cycle_j"]:.2e} J/cycle (lossless RK4 '
                      f'{checks["energy"]["dt_s"] * 1e3:g} ms), periodicity '
-                     f'{checks["periodicity"]["cycle_match_percent"]:.6f} %')
+                     f'{checks["periodicity"]["cycle_match_percent"]:.6f} %, RK4 vs adaptive '
+                     f'reference {checks["rk4_vs_adaptive_reference"]["angle_error_rad"]:.1e} rad '
+                     f'over {checks["rk4_vs_adaptive_reference"]["duration_s"]:g} s')
     return '\n'.join(lines)
 
 

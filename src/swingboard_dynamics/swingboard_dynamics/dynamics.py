@@ -114,13 +114,21 @@ class LinkageDynamics:
     # -- scalar hot path ------------------------------------------------------------------
     def feedforward_torque(self, crank_angle, crank_velocity, crank_acceleration):
         """Crank torque (N m) for the motion (q rad, qd rad/s, qdd rad/s^2): inverse dynamics
-        total, scalar math only (the controller's feed-forward)."""
+        total, scalar math only (the controller's feed-forward).
+
+        Raises ``ValueError`` if the result is not finite (NaN or infinite input), so a bad
+        reference can never become a torque.
+        """
         qd = crank_velocity
         inertia, d_inertia, gravity, damping, coulomb, spring, _ = self._crank_terms(
             crank_angle, self.parameters)
-        return (inertia * crank_acceleration + 0.5 * d_inertia * qd * qd + gravity + spring
-                + (damping + self._b_drive) * qd
-                + (coulomb + self._t_drive) * math.tanh(qd / self._eps))
+        torque = (inertia * crank_acceleration + 0.5 * d_inertia * qd * qd + gravity + spring
+                  + (damping + self._b_drive) * qd
+                  + (coulomb + self._t_drive) * math.tanh(qd / self._eps))
+        if not math.isfinite(torque):
+            raise ValueError(f'feed-forward torque is not finite for q={crank_angle!r}, '
+                             f'qd={crank_velocity!r}, qdd={crank_acceleration!r}')
+        return torque
 
     def inverse_dynamics(self, crank_angle, crank_velocity, crank_acceleration):
         """:class:`TorqueBreakdown` (N m at the crank) for the motion (q, qd, qdd).

@@ -152,3 +152,31 @@ def simulate(dynamics, crank_angle, crank_velocity, dt, steps, torque='constant'
             'torque': out[:, 4], 'energy': out[:, 5], 'board_angle_deg': board,
             'q_min': float(q_min), 'q_max': float(q_max), 'steps': int(steps), 'engine': engine,
             'seconds': seconds}
+
+
+def simulate_reference(dynamics, crank_angle, crank_velocity, duration, torque=0.0,
+                       rtol=1e-11, atol=1e-12):
+    """Adaptive high-order reference (scipy DOP853) for checking the fixed-step RK4: the crank
+    under a constant torque (N m). Returns a scipy OdeResult with dense output ``sol(t)``."""
+    from scipy.integrate import solve_ivp
+
+    def rhs(_, state):
+        return (state[1], dynamics.forward_acceleration(state[0], state[1], torque))
+
+    result = solve_ivp(rhs, (0.0, duration), (crank_angle, crank_velocity), method='DOP853',
+                       rtol=rtol, atol=atol, dense_output=True)
+    if not result.success:
+        raise ValueError(f'reference integration failed: {result.message}')
+    return result
+
+
+def rk4_against_reference(dynamics, crank_angle, crank_velocity, duration=3.0, dt=1e-3,
+                          torque=0.0):
+    """Max |q_RK4 - q_reference| (rad) and |qd| error (rad/s) over ``duration`` s."""
+    reference = simulate_reference(dynamics, crank_angle, crank_velocity, duration, torque)
+    run = simulate(dynamics, crank_angle, crank_velocity, dt, round(duration / dt), 'constant',
+                   torque, engine='python')
+    exact = reference.sol(run['t'])
+    return {'angle_error_rad': float(np.max(np.abs(run['q'] - exact[0]))),
+            'speed_error_rad_s': float(np.max(np.abs(run['qd'] - exact[1]))),
+            'duration_s': duration, 'dt_s': dt}

@@ -231,6 +231,13 @@ def test_undamped_run_with_rotor_inertia_conserves_energy():
     assert results['bare', 1e-3] > 1000.0 * results['rotor', 1e-3]
 
 
+def test_feedforward_refuses_non_finite_motion():
+    dynamics = LinkageDynamics(default_config())
+    for bad in ((float('nan'), 0.0, 0.0), (1.0, float('inf'), 0.0), (1.0, 0.0, float('nan'))):
+        with pytest.raises(ValueError, match='not finite'):
+            dynamics.feedforward_torque(*bad)
+
+
 def test_plant_rejects_bad_steps():
     plant = Plant(LinkageDynamics(default_config()))
     with pytest.raises(ValueError):

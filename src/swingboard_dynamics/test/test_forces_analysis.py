@@ -153,6 +153,7 @@ def test_numerical_checks_are_tight(report):
     assert checks['newton_euler_vs_lagrange_nm'] < 1e-11
     assert checks['energy']['per_cycle_j'] < 1e-4 * checks['energy']['initial_energy_j']
     assert checks['periodicity']['cycle_match_percent'] > 99.999
+    assert checks['rk4_vs_adaptive_reference']['angle_error_rad'] < 1e-4
 
 
 def test_any_periodic_profile_can_be_analysed():

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from swingboard_dynamics import LinkageDynamics, Plant, default_config
-from swingboard_dynamics.simulate import simulate
+from swingboard_dynamics.simulate import rk4_against_reference, simulate, simulate_reference
 
 
 @pytest.fixture(scope='module')
@@ -44,3 +44,13 @@ def test_bad_arguments_are_refused(dynamics):
         simulate(dynamics, 0.0, 0.0, 0.0, 10)
     with pytest.raises(ValueError):
         simulate(dynamics, 0.0, 0.0, 1e-3, 10, engine='gpu')
+
+
+def test_rk4_agrees_with_the_adaptive_reference(dynamics):
+    errors = [rk4_against_reference(dynamics, 1.2, 0.0, duration=2.0, dt=dt)['angle_error_rad']
+              for dt in (2e-3, 1e-3)]
+    assert errors[1] < 1e-5
+    assert errors[0] / errors[1] > 8.0
+    reference = simulate_reference(dynamics, 1.2, 0.0, 1.0)
+    start = reference.sol(0.0)
+    assert dynamics.energy(*reference.sol(1.0)) < dynamics.energy(*start)  # losses only
