@@ -19,6 +19,7 @@ it lives in; a master that stalls alone still trips them.
 """
 from __future__ import annotations
 
+import dataclasses
 import logging
 import threading
 import time
@@ -134,9 +135,10 @@ class EmulatedDrive:
         self._send(can_id, bytes(data))
 
     # -- NMT ----------------------------------------------------------------------------------
-    def _new_model(self) -> DriveModel:
-        return DriveModel(self._make_plant, self._scaling, self._model_config or DriveModelConfig(),
-                          self._initial_crank_angle, self._position_offset)
+    def _new_model(self, crank_angle: float | None = None) -> DriveModel:
+        angle = self._initial_crank_angle if crank_angle is None else crank_angle
+        config = dataclasses.replace(self._model_config) if self._model_config else DriveModelConfig()
+        return DriveModel(self._make_plant, self._scaling, config, angle, self._position_offset)
 
     def _boot(self):
         with self._lock:
@@ -153,11 +155,9 @@ class EmulatedDrive:
         command = data[0]
         with self._lock:
             if command in (0x81, 0x82):                  # reset node / reset communication
-                if command == 0x81:
+                if command == 0x81:                      # reset node: application objects too
                     self.node.data_store.clear()
-                    angle = self.model.crank_angle
-                    self.model = self._new_model()
-                    self.model._held_angle = angle       # a reset does not move the crank
+                    self.model = self._new_model(self.model.crank_angle)   # the crank stays put
                 self._boot()
             elif command == 0x01:
                 self._go_operational()

@@ -6,7 +6,6 @@ from __future__ import annotations
 import time
 from dataclasses import replace
 
-import pytest
 
 from swingboard_driver import pdo
 from swingboard_driver.cia402 import DriveState
