@@ -2,7 +2,7 @@
 
 :func:`make_kernels` closes the formulas over a set of elementary functions: Python's ``math``
 (scalar hot path: the controller's feed-forward), ``numpy`` (whole-cycle analysis on arrays)
-and, compiled by numba, the long-simulation kernel (see :mod:`.fast`). The formulas therefore
+and, compiled by numba, the long-simulation kernel (see :mod:`.simulate`). The formulas therefore
 use no branches on values; crank_terms and potential call only rocker_direction.
 
 All angles here are in the GROUND frame: x' along A->D, y' to its left; the crank angle q, the
@@ -27,9 +27,12 @@ PARAMETER_NAMES = ('a', 'b', 'c', 'd', 'sign', 'sin_ground', 'cos_ground', 'g', 
                    'M1y', 'm2', 's2x', 's2y', 'I2', 'J_D', 'M3x', 'M3y', 'm3', 'cA', 'cB', 'cC',
                    'cD', 'TA', 'TB', 'TC', 'TD', 'eps', 'b_drive', 'T_drive', 'k_spring',
                    'spring_free_angle')
+INDEX = {name: i for i, name in enumerate(PARAMETER_NAMES)}
+EPS, B_DRIVE, T_DRIVE = INDEX['eps'], INDEX['b_drive'], INDEX['T_drive']
+M3X, M3Y, SPRING_FREE_ANGLE = INDEX['M3x'], INDEX['M3y'], INDEX['spring_free_angle']
 
 
-def make_kernels(sin, cos, atan2, acos, sqrt, tanh):
+def make_kernels(sin, cos, atan2, sqrt):
     """Return (rocker_angles, angle_derivatives, crank_terms, potential, rocker_direction)
     closed over the given elementary functions (scalar ``math`` or array ``numpy`` versions)."""
 
@@ -58,11 +61,8 @@ def make_kernels(sin, cos, atan2, acos, sqrt, tanh):
         """
         a, b, c, d, sign = p[0], p[1], p[2], p[3], p[4]
         cq, sq = cos(q), sin(q)
-        e_coef = 2.0 * c * (d - a * cq)
-        f_coef = -2.0 * a * c * sq
-        k_coef = b * b - a * a - c * c - d * d + 2.0 * a * d * cq
-        t3 = atan2(f_coef, e_coef) + sign * acos(k_coef / sqrt(e_coef * e_coef + f_coef * f_coef))
-        t2_raw = atan2(c * sin(t3) - a * sq, d + c * cos(t3) - a * cq)
+        c3, s3, t3 = rocker_direction(cq, sq, a, b, c, d, sign)
+        t2_raw = atan2(c * s3 - a * sq, d + c * c3 - a * cq)
         # t2 - t3 never crosses 0 or pi in a crank-rocker: keep t2 continuous relative to t3.
         relative = atan2(sin(t2_raw - t3), cos(t2_raw - t3))
         return t3 + relative, t3
@@ -154,5 +154,5 @@ def make_kernels(sin, cos, atan2, acos, sqrt, tanh):
     return rocker_angles, angle_derivatives, crank_terms, potential, rocker_direction
 
 
-SCALAR = make_kernels(math.sin, math.cos, math.atan2, math.acos, math.sqrt, math.tanh)
-ARRAY = make_kernels(np.sin, np.cos, np.arctan2, np.arccos, np.sqrt, np.tanh)
+SCALAR = make_kernels(math.sin, math.cos, math.atan2, math.sqrt)
+ARRAY = make_kernels(np.sin, np.cos, np.arctan2, np.sqrt)

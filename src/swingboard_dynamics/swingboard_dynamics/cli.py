@@ -124,8 +124,7 @@ def _analyze(args):
         written = write_plots(report, args.plot)
         if not args.json:
             print('plots: ' + ', '.join(written))
-    arrays = report.pop('arrays')
-    del arrays
+    report.pop('arrays')
     if args.json:
         print(json.dumps(_json_ready(report), sort_keys=False))
     else:

@@ -20,7 +20,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ._kernels import ARRAY, SCALAR
+from ._kernels import ARRAY, B_DRIVE, SCALAR, T_DRIVE
 from .config import PatientLoad
 from .kinematics import Linkage
 
@@ -100,8 +100,8 @@ class LinkageDynamics:
         self._crank_terms = SCALAR[2]
         self._potential = SCALAR[3]
         self._eps = config.friction_velocity_epsilon
-        self._b_drive = self.parameters[28]
-        self._t_drive = self.parameters[29]
+        self._b_drive = self.parameters[B_DRIVE]
+        self._t_drive = self.parameters[T_DRIVE]
         reducer = config.reducer
         self.reflected_inertia = ((config.motor.rotor_inertia + reducer.inertia)
                                   * reducer.ratio ** 2)

@@ -24,6 +24,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from ._kernels import B_DRIVE, EPS, SPRING_FREE_ANGLE, T_DRIVE
 from .dynamics import rocker_bodies
 
 GRAVITY_DIRECTION = -1j
@@ -96,11 +97,11 @@ def joint_forces(dynamics, crank_angle, crank_velocity, crank_acceleration):
                    for mass, (along, perp), inertia in rocker_bodies(config, dynamics.load)]
 
     # joint friction moments (moment on the body named second in each pair)
-    smooth = np.tanh(qd / p[27])
+    smooth = np.tanh(qd / p[EPS])
     relative = {'A': np.ones_like(q), 'B': u1 - 1.0, 'C': v1 - u1, 'D': v1}
     moment = {j: -(config.damping[j] * relative[j] * qd
                    + config.coulomb[j] * np.sign(relative[j]) * smooth) for j in 'ABCD'}
-    free = p[31]
+    free = p[SPRING_FREE_ANGLE]
     spring_moment = -config.spring.stiffness * (cycle['rocker_angle'] - free)
 
     def resultant(bodies, about, angular_accel):
@@ -130,7 +131,7 @@ def joint_forces(dynamics, crank_angle, crank_velocity, crank_acceleration):
     f_a = f_b + crank_force
     # crank about A: shaft + M_A - M_B + (B - A) x (-F_B) = crank_moment_a
     shaft = crank_moment_a - moment['A'] + moment['B'] + _cross(b_point, f_b)
-    drive = p[28] * qd + p[29] * smooth
+    drive = p[B_DRIVE] * qd + p[T_DRIVE] * smooth
     tau = shaft + drive + dynamics.reflected_inertia * qdd
     links = {
         'crank': (a_point, directions[0], config.crank,
@@ -157,7 +158,7 @@ class LinkStress(NamedTuple):
     critical_section: float  # m from the link origin (A, B or D) where von Mises peaks
 
 
-def _section_loads(origin, direction, length, bodies, point_loads, angular_accel, station):
+def _section_loads(origin, direction, bodies, point_loads, angular_accel, station):
     """Internal axial force and bending moment at ``station`` (m from the origin): the loads on
     the outer part (station..length) balanced by the inner part."""
     point = origin + direction * station
@@ -191,7 +192,7 @@ def link_stresses(dynamics, forces):
                           | {along * (1 - 1e-9) for along, _, _ in point_loads if along < length})
         von_mises, axial_peak, bending_peak, critical = 0.0, 0.0, 0.0, 0.0
         for station in stations:
-            force, torque = _section_loads(origin, direction, length, gravity_bodies, point_loads,
+            force, torque = _section_loads(origin, direction, gravity_bodies, point_loads,
                                            angular_accel, station)
             axial = np.abs((force * np.conj(direction)).real) / body.area
             bending = np.abs(torque) * (body.diameter / 2.0) / body.second_moment

@@ -16,6 +16,7 @@ import time
 
 import numpy as np
 
+from ._kernels import M3X, M3Y
 from .config import ConfigError, save_config
 from .dynamics import LinkageDynamics
 from .kinematics import Linkage, grashof_class
@@ -244,7 +245,7 @@ def size_counterweight(dynamics, distance=0.10, max_mass=None, samples=360):
     if not distance > 0.0:
         raise ConfigError('counterweight distance must be positive')
     config = dynamics.config
-    moment_x, moment_y = dynamics.parameters[16], dynamics.parameters[17]
+    moment_x, moment_y = dynamics.parameters[M3X], dynamics.parameters[M3Y]
     # remove an existing counterweight from the moment to balance
     cw = config.counterweight
     moment_x -= cw.mass * cw.distance

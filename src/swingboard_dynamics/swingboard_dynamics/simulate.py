@@ -11,7 +11,7 @@ import time
 
 import numpy as np
 
-from ._kernels import SCALAR
+from ._kernels import B_DRIVE, EPS, SCALAR, T_DRIVE
 from .dynamics import Plant
 
 _COMPILED = {}
@@ -43,8 +43,8 @@ def _compiled_kernel():
     @jit
     def acceleration(q, w, tau, p):
         inertia, d_inertia, gravity, damping, coulomb, spring, _ = terms(q, p)
-        return (tau - 0.5 * d_inertia * w * w - gravity - spring - (damping + p[28]) * w
-                - (coulomb + p[29]) * math.tanh(w / p[27])) / inertia
+        return (tau - 0.5 * d_inertia * w * w - gravity - spring - (damping + p[B_DRIVE]) * w
+                - (coulomb + p[T_DRIVE]) * math.tanh(w / p[EPS])) / inertia
 
     @jit
     def run(q, w, dt, steps, sine, amplitude, frequency, every, p, out):

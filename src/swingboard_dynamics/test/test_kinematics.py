@@ -54,14 +54,16 @@ def test_angle_derivatives_match_finite_differences(linkage):
     h = 1e-4
     for q in ANGLES[::3]:
         u1, v1, u2, v2, u3, v3 = linkage.angle_derivatives(q)
-        t2 = [linkage.solve(q + k * h).coupler_angle for k in (-2, -1, 0, 1, 2)]
-        t3 = [linkage.rocker_angle(q + k * h) for k in (-2, -1, 0, 1, 2)]
-        for values, first, second, third in ((t2, u1, u2, u3), (t3, v1, v2, v3)):
-            assert (values[3] - values[1]) / (2 * h) == pytest.approx(first, rel=1e-6, abs=1e-8)
-            assert (values[3] - 2 * values[2] + values[1]) / h ** 2 == pytest.approx(
+        t2 = [linkage.solve(q + k * h).coupler_angle for k in (-1, 0, 1)]
+        t3 = [linkage.rocker_angle(q + k * h) for k in (-1, 0, 1)]
+        for values, first, second in ((t2, u1, u2), (t3, v1, v2)):
+            assert (values[2] - values[0]) / (2 * h) == pytest.approx(first, rel=1e-6, abs=1e-8)
+            assert (values[2] - 2 * values[1] + values[0]) / h ** 2 == pytest.approx(
                 second, rel=1e-5, abs=1e-5)
-            fd3 = (values[4] - 2 * values[3] + 2 * values[1] - values[0]) / (2 * h ** 3)
-            assert fd3 == pytest.approx(third, rel=1e-3, abs=1e-3)
+        # third derivatives: central difference of the (already checked) analytic second ones
+        before, after = linkage.angle_derivatives(q - 1e-5), linkage.angle_derivatives(q + 1e-5)
+        assert (after[2] - before[2]) / 2e-5 == pytest.approx(u3, rel=1e-6, abs=1e-7)
+        assert (after[3] - before[3]) / 2e-5 == pytest.approx(v3, rel=1e-6, abs=1e-7)
 
 
 def crank_path(t):
