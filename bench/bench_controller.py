@@ -111,7 +111,8 @@ class Sensor:
         return angle, velocity, self.acceleration
 
 
-def simulate(config, gains, mode, true_scale, adapt, seconds, timings=None, law_timings=None):
+def simulate(config, gains, mode, true_scale, adapt, seconds, timings=None, law_timings=None,
+             cpu_timings=None):
     linkage = Linkage(config)
     nominal = config.load
     true_load = PatientLoad(nominal.mass * true_scale, nominal.distance, nominal.offset,
@@ -141,10 +142,11 @@ def simulate(config, gains, mode, true_scale, adapt, seconds, timings=None, law_
             start = time.perf_counter()
             law_probe.update(reference, MeasuredState(t, angle, velocity, applied), t)
             law_timings.append(time.perf_counter() - start)
-        start = time.perf_counter()
+        start, cpu_start = time.perf_counter(), time.thread_time()
         result = controller.step(reference, sample, t)
         if timings is not None:
             timings.append(time.perf_counter() - start)
+            cpu_timings.append(time.thread_time() - cpu_start)
         if t >= EVALUATE_FROM:
             errors.append(linkage.board_angle(plant.crank_angle) - b)
             saturated += result.output.saturated
@@ -196,19 +198,22 @@ def main():
     worst_adapting = max(results[("ff_pid", s, True)]["rms"] for s in (0.7, 1.3))
     # Compute time: the most expensive case (adapting), timed in separate runs; the host is
     # shared, so each run is printed with the load average and the best run is the figure.
+    # Wall time (perf_counter) includes preemption by other processes; thread CPU time does not.
     p99_runs = []
     for run in range(args.timing_runs):
-        timings, law_timings = [], []
-        simulate(config, gains, "ff_pid", 1.3, True, 20.0, timings, law_timings)
+        timings, law_timings, cpu_timings = [], [], []
+        simulate(config, gains, "ff_pid", 1.3, True, 20.0, timings, law_timings, cpu_timings)
         micro, law_micro = np.asarray(timings) * 1e6, np.asarray(law_timings) * 1e6
+        cpu_micro = np.asarray(cpu_timings) * 1e6
         p99_runs.append(np.percentile(micro, 99))
         print(f"timing run {run + 1} (load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores): "
               f"controller step (law + interaction + RLS + adaptation) p50 {np.percentile(micro, 50):.1f} us, "
               f"p99 {np.percentile(micro, 99):.1f} us, max {micro.max():.0f} us; law alone p50 "
-              f"{np.percentile(law_micro, 50):.1f} us, p99 {np.percentile(law_micro, 99):.1f} us "
+              f"{np.percentile(law_micro, 50):.1f} us, p99 {np.percentile(law_micro, 99):.1f} us; "
+              f"step CPU time p50 {np.percentile(cpu_micro, 50):.1f} us, p99 {np.percentile(cpu_micro, 99):.1f} us "
               f"({len(micro)} cycles)")
     print("targets: RMS < 0.1 deg nominal: {}; < 0.3 deg with 30 % load error adapting: {}; "
-          "ff_pid >= 5x better than pid_only: {}; p99 < 50 us (best run): {}".format(
+          "ff_pid >= 5x better than pid_only: {}; wall-time p99 < 50 us (best run): {}".format(
               "met" if results[("ff_pid", 1.0, False)]["rms"] < 0.1 else "MISSED",
               "met" if worst_adapting < 0.3 else "MISSED", "met" if ratio >= 5.0 else "MISSED",
               "met" if min(p99_runs) < 50.0 else "MISSED"))
