@@ -166,3 +166,26 @@ def test_sigkill_loses_at_most_the_chunk_in_progress(ros_nodes, spin, processes,
     bag = Bag(tmp_path / "killed")
     assert len([m for m in bag.messages() if m.topic == "/swingboard/board_state"]) == len(values)
     assert any("cut off" in p for p in bag.problems)
+
+
+@pytest.mark.parametrize("stop_signal", [signal.SIGINT, signal.SIGTERM])
+def test_a_stopped_recorder_closes_a_complete_bag(ros_nodes, spin, processes, tmp_path, stop_signal):
+    recorder = processes.python(["-m", "swingboard_recorder.recorder_node", "--ros-args",
+                                 "-p", f"output_directory:={tmp_path}", "-p", "session_id:=stopped",
+                                 "-p", "topics:=['/swingboard/board_state']"], name="recorder")
+    source = ros_nodes.node("board_source")
+    publisher = source.create_publisher(BoardState, "/swingboard/board_state", CONTROL)
+    executor = ros_nodes.executor(source)
+    _wait_matched(executor, spin, [publisher], timeout=30.0)
+    spin(executor, lambda: False, 0.5)
+    for i in range(100):
+        publisher.publish(BoardState(crank_angle=float(i)))
+    spin(executor, lambda: False, 1.0)
+    os.kill(recorder.pid, stop_signal)
+    assert recorder.wait(timeout=30) == 0, open(recorder.log_path).read()
+    with open(tmp_path / "stopped" / "stopped_0.mcap", "rb") as stream:
+        summary = make_reader(stream).get_summary()   # needs the footer and summary section
+    topic_ids = {c.topic: i for i, c in summary.channels.items()}
+    assert summary.statistics.channel_message_counts[topic_ids["/swingboard/board_state"]] == 100
+    log = open(recorder.log_path).read()
+    assert "Traceback" not in log and "bag " in log
