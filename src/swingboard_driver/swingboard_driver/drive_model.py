@@ -84,7 +84,7 @@ class DriveModel:
         self.state = DriveState.SWITCH_ON_DISABLED
         self.error_code = 0
         self.error_register = 0
-        self.fault_cause_present = False
+        self.fault_causes: set[int] = set()       # error codes whose cause is still present
         self.applied_torque = 0.0                  # N*m at the crank this cycle
         self.target_torque = 0                     # per mille, latest RPDO
         self.controlword = 0
@@ -110,10 +110,19 @@ class DriveModel:
         self.applied_torque = 0.0                  # the reaction removes torque at once
         self.error_code = error_code
         self.error_register = 0x01 | (0x10 if error_code & 0xFF00 in (0x8100, 0x8200, 0x8700) else 0)
-        self.fault_cause_present = self.fault_cause_present or persistent
+        if persistent:
+            self.fault_causes.add(error_code)
 
-    def clear_fault_cause(self):
-        self.fault_cause_present = False
+    def clear_fault_cause(self, error_code: int | None = None):
+        """The cause of ``error_code`` (None: of every fault) is gone."""
+        if error_code is None:
+            self.fault_causes.clear()
+        else:
+            self.fault_causes.discard(error_code)
+
+    @property
+    def fault_cause_present(self) -> bool:
+        return bool(self.fault_causes)
 
     # -- state ----------------------------------------------------------------------------
     @property

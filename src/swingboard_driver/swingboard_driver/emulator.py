@@ -6,8 +6,9 @@ EDS plus what LocalNode does not do by itself.
 * Heartbeat producer (0x1017) and consumer of the master's heartbeat (0x1016); with 0x6007 = 1
   a lost master heartbeat faults the drive with EMCY 0x8130 (the motor must not keep moving
   when the host dies).
-* RPDO deadline (0x1400:5 event timer) and SYNC loss (``sync_loss_cycles`` x 0x1006): fault
-  with EMCY 0x8250 / 0x8700, so the drive never holds the last torque.
+* RPDO deadline (0x1400:5 event timer) and SYNC loss (no SYNC for the same deadline, or for
+  ``sync_loss_cycles`` x 0x1006 without one): fault with EMCY 0x8250 / 0x8700, so the drive never
+  holds the last torque.
 * The drive itself (:class:`DriveModel`): power state machine, CST, quick stop, brake, plant.
 * Fault injection for tests: drop or delay frames, inject an EMCY, stop the heartbeat, patient
   resistance torque, raw frames.
@@ -55,7 +56,8 @@ class EmulatedDrive:
     scaling : DriveScaling
         Must match the EDS's 0x608F/0x6091/0x6076.
     sync_loss_cycles : int
-        SYNC periods without a SYNC before the drive faults (EMCY 0x8700).
+        SYNC periods without a SYNC before the drive faults (EMCY 0x8700) when no RPDO deadline
+        is configured (with one, SYNC loss uses the same deadline).
     """
 
     def __init__(self, bus: can.BusABC, node_id: int, eds_path: str, make_plant, scaling: DriveScaling,
@@ -252,16 +254,14 @@ class EmulatedDrive:
                 return
             self._last["rpdo"] = time.monotonic()
             self.model.write_rpdo(controlword, torque)
-            if self.model.fault_cause_present and self.model.error_code == EMCY_RPDO_TIMEOUT:
-                self.model.clear_fault_cause()
+            self.model.clear_fault_cause(EMCY_RPDO_TIMEOUT)
 
     def _on_master_heartbeat(self, can_id, data, timestamp):
         if can_id in self.drop_rx:
             return
         with self._lock:
             self._last["master_heartbeat"] = time.monotonic()
-            if self.model.error_code == EMCY_HEARTBEAT:
-                self.model.clear_fault_cause()
+            self.model.clear_fault_cause(EMCY_HEARTBEAT)
 
     # -- supervision thread ---------------------------------------------------------------------
     def _supervise(self):
@@ -304,7 +304,6 @@ class EmulatedDrive:
             self._transmit(can_id, data)
 
     def _check_deadlines(self, now: float):
-        model = self.model
         consumer = self._od(0x1016, 1) & 0xFFFF
         last_heartbeat = self._last.get("master_heartbeat")
         if consumer and last_heartbeat is not None and now - last_heartbeat > consumer * 1e-3:
@@ -317,11 +316,11 @@ class EmulatedDrive:
             self._last.pop("rpdo")
             self._fault(EMCY_RPDO_TIMEOUT)
         period = self._od(0x1006) * 1e-6
+        sync_timeout = deadline * 1e-3 if deadline else self.sync_loss_cycles * period
         last_sync = self._last.get("sync")
-        if period and last_sync is not None and now - last_sync > self.sync_loss_cycles * period:
+        if period and last_sync is not None and now - last_sync > sync_timeout:
             self._last.pop("sync")
             self._fault(EMCY_SYNC_LOST)
-            model.clear_fault_cause()
 
     def _fault(self, code: int):
         logger.info("emulated drive: fault 0x%04X", code)
