@@ -294,9 +294,11 @@ def main() -> int:
     log_dir = ROOT / "bench" / "results"
     log_dir.mkdir(parents=True, exist_ok=True)
     with reserve_domain_id() as domain_id:
-        print(f"bench_safety: ROS domain {domain_id}, control period {CONTROL_PERIOD * 1e3:.0f} ms")
+        print(f"bench_safety: ROS domain {domain_id}, control period {CONTROL_PERIOD * 1e3:.0f} ms, "
+              f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs")
         bench_in_process(args.in_process_trials, domain_id)
         bench_across_processes(args.trials, args.period, domain_id, log_dir)
+        print(f"load average at the end {os.getloadavg()[0]:.2f}")
     return 0
 
 

@@ -5,9 +5,15 @@ hand switch and the session status; serves the emergency stop and the reset; pub
 ``SafetyStatus`` at ``publish_rate`` (the heartbeat) and at once whenever the level, stop category
 or latch changes, ``/diagnostics`` (one status per check) and ``/swingboard/events``.
 Parameters: docs/safety.md and config/safety_monitor.yaml.
+
+The three 1 kHz inputs are taken by an intake thread from subscriptions on a second node that no
+executor spins (every ``intake_period``, all queued messages, in order): rclpy's executor costs
+about twice as much CPU per message. Everything else runs in the executor; one lock serialises
+both threads' use of the monitor.
 """
 from __future__ import annotations
 
+import threading
 import time
 import traceback
 
@@ -31,6 +37,8 @@ BASE_SPECS = (
     ParameterSpec("publish_rate", 100.0, "Hz, rate of SafetyStatus (the heartbeat)", 10.0, 1000.0,
                   read_only=True),
     ParameterSpec("diagnostics_rate", 1.0, "Hz, rate of the /diagnostics array", 0.1, 10.0, read_only=True),
+    ParameterSpec("intake_period", 0.0005, "s between two takes of the queued board state, setpoint and "
+                  "torque command messages (bounds the added reaction time)", 0.0001, 0.002, read_only=True),
     ParameterSpec("linkage_config", "", "path to the linkage design YAML; empty = swingboard_dynamics "
                   "default_config()", read_only=True),
     ParameterSpec("patient_mass", -1.0, "kg, patient load at the board for the interaction torque model; "
@@ -106,18 +114,47 @@ class SafetyMonitorNode(Node):
         self._events_publisher = self.create_publisher(String, names.EVENTS, qos.STATUS)
         self._sequence = 0
         self._published = None  # (level, category, latched) last published
+        self._lock = threading.RLock()
 
-        self.create_subscription(BoardState, names.BOARD_STATE, self._on_board_state, qos.CONTROL)
-        self.create_subscription(TherapySetpoint, names.SETPOINT, self._on_setpoint, qos.CONTROL)
-        self.create_subscription(TorqueCommand, names.TORQUE_COMMAND, self._on_torque_command, qos.CONTROL)
+        # The 1 kHz inputs: on a node no executor spins; the intake thread takes their messages.
+        self._intake = Node(f"{names.SAFETY_MONITOR}_intake", context=self.context,
+                            start_parameter_services=False, enable_rosout=False)
+        self._inputs = [(self._intake.create_subscription(kind, topic, _taken_by_the_intake_thread, qos.CONTROL),
+                         handler) for kind, topic, handler in (
+            (BoardState, names.BOARD_STATE, self._on_board_state),
+            (TherapySetpoint, names.SETPOINT, self._on_setpoint),
+            (TorqueCommand, names.TORQUE_COMMAND, self._on_torque_command))]
         self.create_subscription(Bool, names.HAND_SWITCH, self._on_hand_switch, qos.STATUS)
         self.create_subscription(SessionStatus, names.SESSION_STATUS, self._on_session_status, qos.LATCHED)
         self.create_service(Command, names.EMERGENCY_STOP, self._on_emergency_stop)
         self.create_service(Command, names.SAFETY_RESET, self._on_reset)
         self.create_timer(1.0 / base["publish_rate"], self._on_status_timer)
         self.create_timer(1.0 / base["diagnostics_rate"], self._on_diagnostics_timer)
-        self._guarded("start-up", lambda now: self.monitor.evaluate(now))
-        self._publish_status()
+        self._guarded("start-up", lambda now: self.monitor.evaluate(now), always_publish=True)
+        self._stop_intake = threading.Event()
+        self._intake_thread = threading.Thread(target=self._take_loop, args=(base["intake_period"],),
+                                               name="safety-intake", daemon=True)
+        self._intake_thread.start()
+
+    def destroy_node(self):
+        self._stop_intake.set()
+        if self._intake_thread.is_alive():
+            self._intake_thread.join(timeout=2.0)
+        self._intake.destroy_node()
+        super().destroy_node()
+
+    def _take_loop(self, period: float) -> None:
+        """Intake thread: every ``period`` s, evaluate every queued input message in arrival order per topic."""
+        while not self._stop_intake.wait(period):
+            try:
+                for subscription, handler in self._inputs:
+                    while (taken := subscription.handle.take_message(subscription.msg_type, False)) is not None:
+                        handler(taken[0])
+            except Exception as error:  # shutting down (context gone), or a take failed
+                if self._stop_intake.is_set() or not self.context.ok():
+                    return
+                with self._lock:
+                    self.monitor.internal_error(f"taking input messages failed: {error}", self._now())
 
     @staticmethod
     def _model(base):
@@ -153,9 +190,9 @@ class SafetyMonitorNode(Node):
 
     def _on_reset(self, request: Command.Request, response: Command.Response) -> Command.Response:
         outcome = {}
-        self._guarded("reset", lambda now: outcome.update(result=self.monitor.reset(request.reason, now)))
+        self._guarded("reset", lambda now: outcome.update(result=self.monitor.reset(request.reason, now)),
+                      always_publish=True)
         response.success, response.message = outcome.get("result", (False, "reset failed: internal error"))
-        self._publish_status()
         return response
 
     def _on_status_timer(self) -> None:
@@ -165,23 +202,25 @@ class SafetyMonitorNode(Node):
         changes = {p.name: p.value for p in parameters if p.name in LIMITS_BY_NAME}
         if not changes:
             return SetParametersResult(successful=True)
-        successful, message = self.monitor.update_limits(changes)
-        self._flush_events()
+        with self._lock:
+            successful, message = self.monitor.update_limits(changes)
+            self._flush_events()
         return SetParametersResult(successful=successful, reason="" if successful else message)
 
     # --------------------------------------------------------------- outputs
     def _guarded(self, what: str, action, always_publish: bool = False) -> None:
-        """Run ``action(now)``; any exception latches an internal-error STOP (Category 0)."""
-        now = self._now()
-        try:
-            action(now)
-        except Exception as error:  # the monitor must never die silently on bad input
-            self.get_logger().error(f"evaluating {what} failed: {traceback.format_exc()}")
-            self.monitor.internal_error(f"evaluating {what} failed: {type(error).__name__}: {error}", now)
-        verdict = self.monitor.verdict
-        if always_publish or (verdict.level, verdict.stop_category, verdict.latched) != self._published:
-            self._publish_status()
-        self._flush_events()
+        """Run ``action(now)`` under the lock; any exception latches an internal-error STOP (Category 0)."""
+        with self._lock:
+            now = self._now()
+            try:
+                action(now)
+            except Exception as error:  # the monitor must never die silently on bad input
+                self.get_logger().error(f"evaluating {what} failed: {traceback.format_exc()}")
+                self.monitor.internal_error(f"evaluating {what} failed: {type(error).__name__}: {error}", now)
+            verdict = self.monitor.verdict
+            if always_publish or (verdict.level, verdict.stop_category, verdict.latched) != self._published:
+                self._publish_status()
+            self._flush_events()
 
     def _publish_status(self) -> None:
         verdict = self.monitor.verdict
@@ -210,6 +249,11 @@ class SafetyMonitorNode(Node):
             self._events_publisher.publish(String(data=f"{names.SAFETY_MONITOR}: {text}"))
 
     def _on_diagnostics_timer(self) -> None:
+        with self._lock:
+            array = self._diagnostics()
+        self._diagnostics_publisher.publish(array)
+
+    def _diagnostics(self) -> DiagnosticArray:
         array = DiagnosticArray()
         array.header.stamp = self.get_clock().now().to_msg()
         verdict = self.monitor.verdict
@@ -230,7 +274,11 @@ class SafetyMonitorNode(Node):
                              KeyValue(key="limit", value=f"{result.limit:.6g}"),
                              KeyValue(key="latched", value=str(latched))]
             array.status.append(status)
-        self._diagnostics_publisher.publish(array)
+        return array
+
+
+def _taken_by_the_intake_thread(message) -> None:
+    """Callback of the intake subscriptions, which no executor runs."""
 
 
 def main(args=None) -> int:
