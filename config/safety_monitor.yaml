@@ -7,6 +7,7 @@ safety_monitor:
   ros__parameters:
     publish_rate: 100.0
     diagnostics_rate: 1.0
+    intake_period: 0.0005          # s between takes of the 1 kHz inputs by the intake thread
     linkage_config: ""
     patient_mass: -1.0             # kg; -1 = the linkage design's load
     patient_com_distance: 0.4      # m, used when patient_mass >= 0
