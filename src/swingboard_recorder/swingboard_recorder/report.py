@@ -157,17 +157,22 @@ def write_plots(session: Session, summary: dict, out: pathlib.Path) -> list[str]
         t, level = _thin(session.safety_levels.time, session.safety_levels["level"])
         axis.step(t, level, where="post", label="safety level")
     colors = {"session": "tab:blue", "event": "tab:purple"}
-    for i, event in enumerate(session.events[:200]):
+    spacing = 0.04 * max(session.duration, 1e-3)   # labels closer than this would overlap
+    last_label: dict[str, float] = {}
+    for event in session.events:
         height = {"safety": 2.3, "session": 1.5, "event": 0.7}[event["source"]]
         color = ({"OK": "tab:green", "WARN": "orange"}.get(event["level"], "red")
                  if event["source"] == "safety" else colors[event["source"]])
         axis.plot([event["time"]], [height], "v", color=color)
-        axis.annotate(event["text"][:40], (event["time"], height), fontsize=6, rotation=30,
-                      xytext=(2, 4 + 6 * (i % 3)), textcoords="offset points")
+        if event["time"] - last_label.get(event["source"], -math.inf) >= spacing:
+            last_label[event["source"]] = event["time"]
+            axis.annotate(event["text"][:32], (event["time"], height), fontsize=6, rotation=25,
+                          xytext=(2, 4), textcoords="offset points", annotation_clip=True)
     axis.set_yticks([0, 1, 2], [LEVEL_NAMES[i] for i in range(3)])
     axis.set_ylim(-0.3, 3.2)
     axis.set_xlim(0, max(session.duration, 1e-3) * 1.02)
-    axis.set(xlabel="time [s]", title="Safety level and events")
+    axis.set(xlabel="time [s]", title="Safety level and events (every event marked; labels thinned, "
+                                      "full list in the summary)")
     axis.grid(alpha=0.3)
     save(figure, PLOTS[3])
     return written

@@ -140,13 +140,15 @@ def extract(bag: Bag) -> Session:
                                float(msg.zero_torque_reason == ""),
                                *(getattr(msg, part) for part in _PARTS)))
         elif topic == names.SAFETY_STATUS:
-            faults = tuple(sorted(f"{f.name}: {f.text}" for f in msg.active_faults))
             safety.append((t, msg.level))
-            state = (msg.level, msg.stop_category, msg.latched, faults)
+            # a new event when the verdict or the set of faults changes, not their measured values
+            state = (msg.level, msg.stop_category, msg.latched,
+                     tuple(sorted(f.name for f in msg.active_faults)))
             if state != last_safety:
+                text = "; ".join(sorted(f"{f.name}: {f.text}" for f in msg.active_faults))
                 events.append({"time": t, "source": "safety", "level": LEVEL_NAMES.get(msg.level, str(msg.level)),
                                "stop_category": msg.stop_category, "latched": bool(msg.latched),
-                               "text": "; ".join(faults) or "no active fault"})
+                               "text": text or "no active fault"})
                 last_safety = state
         elif topic == names.SESSION_STATUS:
             state = (msg.state_name, msg.last_event)
