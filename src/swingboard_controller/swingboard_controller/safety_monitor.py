@@ -297,6 +297,7 @@ class SafetyMonitor:
         self._events: list[str] = []
         self._verdict: Verdict | None = None
         self.board_motion = (math.nan, math.nan, math.nan)  # last (board angle, E speed, E acceleration)
+        self._drive_enabled = False  # the last board state had the drive in Operation enabled
 
     # ----------------------------------------------------------------- inputs
     def board_state(self, sample: BoardSample, now: float) -> Verdict:
@@ -515,6 +516,7 @@ class SafetyMonitor:
             return
         self._results["kinematics_failed"] = CheckResult(LEVEL_OK, "linkage model evaluated", q)
         self.board_motion = (board_angle, speed, acceleration_norm)
+        self._drive_enabled = sample.drive_state == checks.DRIVE_STATE_OPERATION_ENABLED
         self._results["board_range"] = self._range.update(board_angle)
         self._results["board_speed"] = self._thresholds["board_speed"].update(speed, now)
         self._results["board_acceleration"] = self._thresholds["board_acceleration"].update(acceleration_norm, now)
@@ -533,6 +535,9 @@ class SafetyMonitor:
         measured = self.board_motion[0]
         if self._setpoint is None or math.isnan(measured):
             self._results["tracking_error"] = tracking.idle("no setpoint and board state yet: not evaluated")
+        elif not self._drive_enabled:
+            # Brake holding (or ramping down): the board cannot follow, so nothing runs away.
+            self._results["tracking_error"] = tracking.idle("drive not in Operation enabled: not evaluated")
         else:
             self._results["tracking_error"] = tracking.update(self._setpoint.board_angle - measured, now)
 

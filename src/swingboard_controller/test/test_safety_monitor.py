@@ -372,3 +372,13 @@ def test_gaps_shorter_than_the_stall_threshold_count_fully(model):
     assert bed.monitor.stall_threshold == 0.03
     verdict = bed.board(dt=0.02)
     assert verdict.level == LEVEL_STOP and codes(verdict) == {401, 402}
+
+
+def test_tracking_error_is_judged_only_while_the_drive_is_enabled(model):
+    bed = Bed(model, tracking_error_persistence=0.0)
+    held = {"drive_state": checks.DRIVE_STATE_OPERATION_ENABLED - 1}  # Switched on: brake holding
+    for _ in range(3):
+        verdict = bed.cycle(board=held, setpoint={"board_angle": 0.3})
+    assert verdict.level == LEVEL_OK and bed.monitor.armed, verdict.describe()
+    verdict = bed.cycle(setpoint={"board_angle": 0.3})
+    assert verdict.level == LEVEL_STOP and 105 in codes(verdict)
