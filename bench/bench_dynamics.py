@@ -54,15 +54,16 @@ def bench_simulation(dynamics, quick):
                     record_every=1000)
     per_step_python = python['seconds'] / baseline_steps
     per_step_fast = fast['seconds'] / steps
-    print(f'[simulation] {steps} RK4 steps (dt 1 ms, {steps / 3.6e6:.2f} h): numba '
-          f'{fast["seconds"]:.2f} s ({per_step_fast * 1e6:.2f} us/step; compile {compile_s:.1f} s, '
+    print(f'[simulation] {steps} RK4 steps (dt 1 ms, {steps / 3.6e6:.2f} h; target < 10 s for '
+          f'one hour): numba {fast["seconds"]:.2f} s ({per_step_fast * 1e6:.2f} us/step; compile {compile_s:.1f} s, '
           f'once per process)')
     print(f'[simulation] pure-Python Plant baseline: {per_step_python * 1e6:.1f} us/step '
           f'(measured on {baseline_steps} steps) -> {per_step_python * 3.6e6:.0f} s per hour; '
           f'speed-up x{per_step_python / per_step_fast:.0f}; max |q_numba - q_python| over the '
           f'slice {agreement:.1e} rad')
-    print(f'[simulation] one hour extrapolated from this run: {per_step_fast * 3.6e6:.2f} s '
-          f'(target < 10 s)')
+    if quick:
+        print(f'[simulation] one hour extrapolated from this run: {per_step_fast * 3.6e6:.2f} s '
+              f'(target < 10 s)')
 
 
 def bench_cycle(dynamics, quick):
