@@ -6,6 +6,7 @@ recorder stores; the motion is a plain sine swing (test data, not a physics mode
 from __future__ import annotations
 
 import math
+from types import SimpleNamespace
 
 import pytest
 
@@ -26,6 +27,7 @@ def write_session_bag(directory, seconds=6.0, cycle_period=2.0, amplitude=0.4, s
     from swingboard_msgs.msg import (BoardState, ControllerState, Fault, SafetyStatus, SessionStatus,
                                      TherapySetpoint, TorqueCommand)
     from swingboard_recorder.bag_writer import BagWriter
+    from swingboard_recorder.rosbag2_format import qos_record
 
     writer = BagWriter(directory, directory.name, max_file_duration=max_file_duration, chunk_size=chunk_size,
                        custom_data={"swingboard.session_id": directory.name})
@@ -33,7 +35,10 @@ def write_session_bag(directory, seconds=6.0, cycle_period=2.0, amplitude=0.4, s
     writer.add_metadata("swingboard/parameters/safety_monitor",
                         {"max_board_point_speed": "0.8", "max_board_point_acceleration": "3.0",
                          "max_board_point_jerk": "60.0"})
-    qos = [{"history": "unknown", "depth": 0, "reliability": "reliable", "durability": "volatile"}]
+    qos = [qos_record(SimpleNamespace(history="unknown", depth=0, reliability="reliable",
+                                      durability="volatile", deadline=0, lifespan=0,
+                                      liveliness="automatic", liveliness_lease_duration=0,
+                                      avoid_ros_namespace_conventions=False))]
     topics = {"/swingboard/board_state": BoardState, "/swingboard/setpoint": TherapySetpoint,
               "/swingboard/torque_command": TorqueCommand,
               "/swingboard/controller_state": ControllerState,
