@@ -25,9 +25,9 @@ safety_monitor:
     tracking_error_persistence: 0.05    # s
     max_interaction_torque: 15.0    # N*m
     interaction_torque_persistence: 0.2    # s
-    board_state_timeout: 0.05    # s
-    setpoint_timeout: 0.1    # s
-    torque_command_timeout: 0.05    # s
+    board_state_timeout: 0.1    # s
+    setpoint_timeout: 0.2    # s
+    torque_command_timeout: 0.1    # s
     plausible_crank_velocity: 35.0    # rad/s
     plausible_crank_acceleration: 2000.0    # rad/s^2
     crank_angle_jump_tolerance: 0.02    # rad

@@ -283,7 +283,7 @@ def test_widening_is_refused_while_a_session_runs_and_narrowing_applies_at_once(
     speed_unit = _speed_per_crank_velocity(bed)
     assert bed.cycle(board={"qd": 0.3 / speed_unit, "dt": 0.01}).level == LEVEL_STOP
     # A mixed change with one widening is refused as a whole.
-    ok, message = bed.monitor.update_limits({"max_board_speed": 0.1, "setpoint_timeout": 0.2})
+    ok, message = bed.monitor.update_limits({"max_board_speed": 0.1, "setpoint_timeout": 0.3})
     assert not ok and "setpoint_timeout" in message and bed.monitor.limits.max_board_speed == 0.2
     bed.monitor.session(SESSION_IDLE, bed.t, "IDLE")
     assert bed.monitor.update_limits({"max_board_speed": 0.8})[0]
