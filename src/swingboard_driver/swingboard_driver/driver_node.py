@@ -29,7 +29,7 @@ from .can_link import LinkError, LinkSettings
 from .cia402 import DriveState
 from .command_gate import CommandGate, GateSettings
 from .cyclic import CyclicRunner
-from .master import POWERED, DriveMaster, Supervision
+from .master import INHIBIT_SAFETY_NOT_OK, POWERED, DriveMaster, Supervision
 from .units import DriveScaling
 
 SPECS = [
@@ -97,7 +97,6 @@ class DriverNode(LifecycleNode):
         self._linkage = None
         self._cycle_count = 0
         self._bus_sample = (time.monotonic(), 0, 0)
-        self._bus_rate = (0.0, 0.0)
         self._board_publisher = self.create_publisher(BoardState, names.BOARD_STATE, qos.CONTROL)
         self._joint_publisher = self.create_publisher(JointState, names.JOINT_STATES, qos.CONTROL)
         self._diagnostics_publisher = self.create_publisher(DiagnosticArray, names.DIAGNOSTICS, 10)
@@ -176,7 +175,7 @@ class DriverNode(LifecycleNode):
             if output is not None and output.drive_state == DriveState.OPERATION_ENABLED:
                 self.get_logger().info("active: drive in Operation enabled")
                 return super().on_activate(state)
-            if output is not None and output.inhibit_flags & 2:
+            if output is not None and output.inhibit_flags & INHIBIT_SAFETY_NOT_OK:
                 self.get_logger().warning("active: no fresh OK safety status yet, the drive stays "
                                           "disabled (brake on) until one arrives")
                 return super().on_activate(state)
