@@ -23,6 +23,15 @@ def constant_speed_motion(crank_speed, samples=3600, start=0.0):
     return t, q, np.full(samples, float(crank_speed)), np.zeros(samples)
 
 
+def _periodic_rate(values, t, period):
+    """Time derivative of a periodic sampled signal (central differences across the wrap)."""
+    if np.ptp(values) == 0.0:
+        return np.zeros_like(values)
+    times = np.concatenate([[t[-1] - period], t, [t[0] + period]])
+    padded = np.concatenate([[values[-1]], values, [values[0]]])
+    return np.gradient(padded, times)[1:-1]
+
+
 def _peak_rms(values, weights):
     return {'peak': float(np.max(np.abs(values))),
             'rms': float(np.sqrt(np.sum(weights * values * values) / np.sum(weights)))}
@@ -34,22 +43,21 @@ def _time_weights(t, period):
     return np.diff(np.append(t, t[0] + period))
 
 
-def point_metrics(linkage, cycle, qd, qdd, name):
-    """Stroke, speed, acceleration and jerk of point B, C or E over the motion (qddd = 0
-    between samples is assumed only for constant speed; jerk uses the analytic third
-    derivative)."""
+def point_metrics(linkage, cycle, qd, qdd, name, qddd=0.0):
+    """Stroke, peak speed, acceleration and jerk of point B, C or E over a sampled motion
+    (crank jerk ``qddd`` rad/s^3, zero for constant speed)."""
     radius = {'B': None, 'C': linkage.config.rocker,
               'E': linkage.config.rocker + linkage.config.board_extension}[name]
     position = cycle[name]
     if radius is None:
-        rate, accel, jerk_rate = qd, qdd, 0.0 * qd
+        rate, accel, jerk_rate = qd, qdd, qddd + 0.0 * qd
         direction = position / linkage.config.crank
         radius = linkage.config.crank
     else:
         v1, v2, v3 = cycle['v1'], cycle['v2'], cycle['v3']
         rate = v1 * qd
         accel = v2 * qd * qd + v1 * qdd
-        jerk_rate = v3 * qd ** 3 + 3.0 * v2 * qd * qdd
+        jerk_rate = v3 * qd ** 3 + 3.0 * v2 * qd * qdd + v1 * qddd
         direction = (position - linkage.config.ground * np.exp(1j * linkage.config.ground_angle)) / radius
     velocity = radius * 1j * rate * direction
     acceleration = radius * (1j * accel - rate * rate) * direction
@@ -117,6 +125,7 @@ def analyze(dynamics, motion=None, samples=3600, with_checks=True):
     t, q, qd, qdd = (np.asarray(x, dtype=float) for x in motion)
     period = t[-1] + (t[1] - t[0])
     weights = _time_weights(t, period)
+    qddd = _periodic_rate(qdd, t, period)
     cycle = linkage.cycle(q)
     breakdown = dynamics.inverse_dynamics(q, qd, qdd)
     forces = joint_forces(dynamics, q, qd, qdd)
@@ -141,7 +150,8 @@ def analyze(dynamics, motion=None, samples=3600, with_checks=True):
                                    'max': math.degrees(float(transmission.max()))},
         'crank_speed_rad_s': float(np.sum(weights * np.abs(qd)) / period),  # mean
         'cycle_period_s': float(period),
-        'points': {name: point_metrics(linkage, cycle, qd, qdd, name) for name in ('B', 'C', 'E')},
+        'points': {name: point_metrics(linkage, cycle, qd, qdd, name, qddd)
+                   for name in ('B', 'C', 'E')},
         'torque_nm': {part: _peak_rms(getattr(breakdown, part), weights) for part in TORQUE_PARTS},
         'power_w': {'peak': float(np.max(power['total'])),
                     'mean': float(np.sum(weights * power['total']) / period)},

@@ -166,6 +166,13 @@ def test_any_periodic_profile_can_be_analysed():
     qdd = -(2 * math.pi / period) ** 2 * (q - 2.0)
     result = analyze(dynamics, motion=(t, q, qd, qdd), with_checks=False)
     assert result['cycle_period_s'] == pytest.approx(period)
+    # the board point's jerk includes the crank jerk (estimated from qdd): compare with the
+    # analytic jerk of this sinusoid at the samples
+    qddd = -(2 * math.pi / period) ** 2 * qd
+    linkage = dynamics.linkage
+    exact = max(np.linalg.norm(linkage.board_point_jerk(q[i], qd[i], qdd[i], qddd[i]))
+                for i in range(0, samples, 5))
+    assert result['points']['E']['peak_jerk_m_s3'] == pytest.approx(exact, rel=2e-3)
     assert abs(result['energy_j']['net']['gravity']) < 1e-6
     assert result['energy_per_cycle_j'] > 0.0
 
