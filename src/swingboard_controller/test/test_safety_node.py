@@ -208,3 +208,16 @@ def test_diagnostics_carry_one_status_per_check(bed, spin):
     speed = statuses["safety_monitor: board_speed"]
     assert speed.level == b"\x00" and {v.key: v.value for v in speed.values}["code"] == "101"
     assert "safety_monitor: verdict" in statuses
+
+
+def test_an_exception_while_evaluating_latches_an_internal_error_category_0(bed, spin):
+    monitor, _, feeder, executor = bed
+
+    def broken(sample, now):
+        raise RuntimeError("injected")
+
+    monitor.monitor.board_state = broken
+    assert spin(executor, lambda: feeder.latest().level == SafetyStatus.LEVEL_STOP, 5.0)
+    stop = feeder.latest()
+    assert stop.stop_category == SafetyStatus.STOP_CATEGORY_0 and stop.latched
+    assert any(f.code == 900 and "RuntimeError: injected" in f.text for f in stop.active_faults)
