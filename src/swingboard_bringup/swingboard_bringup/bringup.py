@@ -43,7 +43,8 @@ class BringupError(RuntimeError):
 
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="swingboard-session", description=__doc__.split("\n\n")[0])
-    parser.add_argument("--profile", choices=["head", "arm"], default="head")
+    parser.add_argument("--profile", choices=["head", "arm"],
+                        help="exercise profile (default: the params file's, head); choosing one loads its defaults")
     parser.add_argument("--cycles", type=int, default=2, help="therapy cycles (default 2)")
     parser.add_argument("--backend", choices=["sim_can", "plant", "socketcan"], default="sim_can",
                         help="driver backend (default sim_can: emulated CiA 402 drive)")
@@ -105,7 +106,8 @@ class Session:
         defaults = {
             names.RECORDER: [f"output_directory:={self.run_dir.parent}", f"session_id:={self.run_dir.name}"],
             names.DRIVER: [f"backend:={backend}"],
-            names.TRAJECTORY_GENERATOR: [f"profile:={self.args.profile}", f"cycles:={self.args.cycles}"],
+            names.TRAJECTORY_GENERATOR: ([f"profile:={self.args.profile}"] if self.args.profile else [])
+            + [f"cycles:={self.args.cycles}"],
         }
         for node in START_ORDER:
             argv = node_argv(node, config_dir, self.args.params_file,
@@ -176,7 +178,7 @@ class Session:
     # --- the session ----------------------------------------------------------------------
     def run_session(self, timeout_sec: float) -> str:
         """Start the session and follow it to its end; returns how it ended."""
-        self.command(names.SESSION_START, f"swingboard-session: {self.args.profile}, {self.args.cycles} cycles")
+        self.command(names.SESSION_START, f"swingboard-session: {self.args.cycles} cycles")
         left_idle = False
         deadline = time.monotonic() + timeout_sec
         last_print = 0.0
@@ -261,7 +263,7 @@ def main(argv=None) -> int:
     root = _repo_root()
     config_dir = args.config_dir or root / "config"
     runs_dir = args.runs_dir or root / "runs"
-    session_id = datetime.datetime.now().strftime("%Y%m%d-%H%M%S") + f"-{args.profile}"
+    session_id = datetime.datetime.now().strftime("%Y%m%d-%H%M%S") + f"-{args.profile or 'session'}"
     run_dir = runs_dir / session_id
     run_dir.mkdir(parents=True, exist_ok=False)
     session = Session(args, run_dir)
