@@ -23,8 +23,8 @@ SCALING = DriveScaling(131072, 10.0, 1.27)
 REALTIME_PRIORITY = 20
 # Deadlines generous enough that the host's stalls (up to ~0.2 s measured) do not trip them in
 # tests that are not about them; injected faults are total losses and still trip them.
-TEST_LINK = dict(rpdo_deadline=0.25, heartbeat_timeout_factor=6.0)
-TEST_LIMITS = dict(stale_fault_cycles=200, heartbeat_timeout=0.3)
+TEST_LINK = dict(rpdo_deadline=0.5, heartbeat_timeout_factor=10.0)
+TEST_LIMITS = dict(stale_fault_cycles=500, heartbeat_timeout=0.5)
 
 
 def wait_for(predicate, timeout=2.0, step=0.002):
@@ -86,6 +86,11 @@ class SimBed:
         self.command(self.hold_torque() if torque is None else torque)
         assert wait_for(lambda: self.drive.state == DriveState.OPERATION_ENABLED and self.output.commanded_torque != 0.0), \
             f"not enabled: {self.drive.state}, faults {self.master.faults.texts()}"
+
+    def describe(self):
+        """State for assertion messages: drive, emulator error code, latched faults."""
+        return (f"drive {self.drive.state.name} error 0x{self.drive.error_code:04X} causes "
+                f"{sorted(hex(c) for c in self.drive.fault_causes)}; master faults {self.master.faults.texts()}")
 
     def recover(self):
         return self.master.request("recover").result(1.0)

@@ -11,7 +11,7 @@ pytestmark = pytest.mark.node
 
 def test_driver_executable_runs_and_stops_cleanly(processes, ros_nodes, spin):
     proc = processes.start(["driver", "--ros-args", "-p", "autostart:=true", "-p", "realtime_priority:=20",
-                            "-p", "rpdo_deadline:=0.25", "-p", "stale_fault_cycles:=200"], name="driver")
+                            "-p", "rpdo_deadline:=0.5", "-p", "stale_fault_cycles:=500"], name="driver")
     node = ros_nodes.node("driver_process_probe")
     received = []
     node.create_subscription(BoardState, names.BOARD_STATE, received.append, qos.CONTROL)

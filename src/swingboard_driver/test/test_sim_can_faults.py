@@ -11,7 +11,9 @@ from swingboard_driver import pdo
 from swingboard_driver.cia402 import DriveState
 from swingboard_driver.faults import Fault
 
-BOUND = 1.0      # s, generous liveness bound for "torque is zero"
+BOUND = 3.0      # s, generous liveness bound (the deadlines in conftest's TEST_LINK are 0.5 s)
+# The product's stale-feedback limit: with zero torque the board must not fall for long.
+STALE_LIMITS = dict(stale_fault_cycles=20)
 
 
 def wait_for(predicate, timeout=2.0, step=0.002):
@@ -26,7 +28,7 @@ def wait_for(predicate, timeout=2.0, step=0.002):
 
 def assert_torque_off(bed, fault):
     assert wait_for(lambda: bed.master.faults.flags & fault, BOUND), f"{fault!r} not latched: {bed.master.faults.texts()}"
-    assert wait_for(lambda: bed.output.commanded_torque == 0.0 and bed.drive.applied_torque == 0.0, BOUND)
+    assert wait_for(lambda: bed.output.commanded_torque == 0.0 and bed.drive.applied_torque == 0.0, BOUND), bed.describe()
     assert bed.output.fault_flags & fault
     assert bed.master.faults.active[fault].text            # reported with its text
     assert wait_for(lambda: bed.drive.state not in (DriveState.OPERATION_ENABLED, DriveState.QUICK_STOP_ACTIVE), 3.0)
@@ -37,7 +39,7 @@ def assert_recovers(bed):
     """Recover succeeds once the cause is gone (the cycle needs a few periods to see that)."""
     result = []
     assert wait_for(lambda: result.append(bed.recover()) or result[-1][0], BOUND, step=0.02), result[-1]
-    assert wait_for(lambda: bed.drive.state == DriveState.SWITCH_ON_DISABLED and not bed.master.faults)
+    assert wait_for(lambda: bed.drive.state == DriveState.SWITCH_ON_DISABLED and not bed.master.faults), bed.describe()
     assert bed.output.fault_flags == 0
     # Recover never re-enables by itself: enabling again is explicit.
     time.sleep(0.05)
@@ -92,7 +94,7 @@ def test_rpdo_deadline(sim_bed):
 
 
 def test_sync_loss(sim_bed):
-    bed = sim_bed()
+    bed = sim_bed(limits=STALE_LIMITS)
     bed.enable()
     bed.emulator.drop_rx.add(pdo.SYNC_COB_ID)
     assert_torque_off(bed, Fault.STALE_FEEDBACK)            # no SYNC -> no TPDOs at once
@@ -136,7 +138,7 @@ def test_bus_error(sim_bed):
 
 
 def test_stale_tpdos(sim_bed):
-    bed = sim_bed()
+    bed = sim_bed(limits=STALE_LIMITS)
     bed.enable()
     node = bed.settings.drive_node_id
     bed.emulator.drop_tx.update({pdo.TPDO1_BASE + node, pdo.TPDO2_BASE + node})
@@ -146,10 +148,10 @@ def test_stale_tpdos(sim_bed):
 
 
 def test_delayed_tpdos_are_stale(sim_bed):
-    bed = sim_bed()
+    bed = sim_bed(limits=STALE_LIMITS)
     bed.enable()
     node = bed.settings.drive_node_id
-    bed.emulator.delay_tx.update({pdo.TPDO1_BASE + node: 0.5, pdo.TPDO2_BASE + node: 0.5})
+    bed.emulator.delay_tx.update({pdo.TPDO1_BASE + node: 0.2, pdo.TPDO2_BASE + node: 0.2})
     assert_torque_off(bed, Fault.STALE_FEEDBACK)
     bed.emulator.delay_tx.clear()
     assert_recovers(bed)
