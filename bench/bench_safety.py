@@ -95,7 +95,7 @@ def bench_in_process(trials: int, domain_id: int) -> None:
         node._on_setpoint(message(TherapySetpoint, crank_angle=rest))
         node._on_torque_command(message(TorqueCommand))
 
-    logic, callback, baseline = [], [], []
+    logic, callback, baseline, callback_cpu = [], [], [], []
     try:
         for _ in range(3):
             good_cycle()
@@ -118,10 +118,12 @@ def bench_in_process(trials: int, domain_id: int) -> None:
             # Message -> STOP published.
             violating = message(BoardState, crank_angle=rest, crank_velocity=violating_velocity)
             published.clear()
+            cpu_start = time.thread_time()
             start = time.perf_counter()
             node._on_board_state(violating)
             assert published and node.monitor.verdict.level == LEVEL_STOP
             callback.append(published[0] - start)
+            callback_cpu.append(time.thread_time() - cpu_start)
             good_cycle()
             assert node.monitor.reset("bench", time.monotonic())[0]
             good_cycle()
@@ -131,6 +133,8 @@ def bench_in_process(trials: int, domain_id: int) -> None:
     print(f"in-process logic (violating sample -> STOP verdict):  {percentiles(logic)}")
     print(f"in-process callback (message -> STOP published):     {percentiles(callback)}")
     print(f"in-process baseline (good message, no transition):   {percentiles(baseline)}")
+    print(f"in-process callback, its thread's CPU time (what the load cannot inflate; includes the "
+          f"event logging after the publish): {percentiles(callback_cpu)}")
     p99 = sorted(callback)[int(0.99 * len(callback))]
     print(f"in-process callback p99 = {p99 / CONTROL_PERIOD:.2f} control periods (target <= 2); "
           f"p50 ratio to baseline {statistics.median(callback) / statistics.median(baseline):.2f}")
