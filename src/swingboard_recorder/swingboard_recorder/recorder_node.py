@@ -109,6 +109,7 @@ class RecorderNode(Node):
             self.get_logger().warning(warning)
         self.queue_overflows = 0
         self.received = 0
+        self.intake_error: Exception | None = None
         self._sources: tuple = ()
         # Subscriptions live on a node no executor spins: the intake thread takes their messages.
         self._intake = Node(f"{names.RECORDER}_intake", context=self.context,
@@ -188,19 +189,24 @@ class RecorderNode(Node):
         write, clock, period = self.writer.write, time.time_ns, self.settings["intake_period"]
         depth = RECORDER.depth
         stopping = False
-        while not stopping:
-            stopping = self._stop_intake.wait(period)   # after the stop: one last full take
-            for topic, subscription in self._sources:
-                handle, msg_type, taken_here = subscription.handle, subscription.msg_type, 0
-                with handle:
-                    while (taken := handle.take_message(msg_type, True)) is not None:
-                        data, info = taken
-                        write(topic, data, info.get("received_timestamp") or clock(),
-                              info.get("source_timestamp") or None)
-                        taken_here += 1
-                self.received += taken_here
-                if taken_here >= depth:
-                    self.queue_overflows += 1
+        try:
+            while not stopping:
+                stopping = self._stop_intake.wait(period)   # after the stop: one last full take
+                for topic, subscription in self._sources:
+                    handle, msg_type, taken_here = subscription.handle, subscription.msg_type, 0
+                    with handle:
+                        while (taken := handle.take_message(msg_type, True)) is not None:
+                            data, info = taken
+                            write(topic, data, info.get("received_timestamp") or clock(),
+                                  info.get("source_timestamp") or None)
+                            taken_here += 1
+                    self.received += taken_here
+                    if taken_here >= depth:
+                        self.queue_overflows += 1
+        except Exception as error:  # e.g. the context shut down under us: say so, stop taking
+            self.intake_error = error
+            if not self._stop_intake.is_set():
+                self.get_logger().error(f"intake stopped, nothing more is recorded: {error}")
 
     # -- session parameters ------------------------------------------------------------------
     def _snapshot_new_nodes(self) -> None:
@@ -237,10 +243,10 @@ class RecorderNode(Node):
     # -- status and shutdown -----------------------------------------------------------------
     def _publish_diagnostics(self) -> None:
         status = DiagnosticStatus(name=f"{names.RECORDER}: bag", hardware_id=str(self.directory))
-        failed = self.writer.error is not None
-        status.level = DiagnosticStatus.ERROR if failed else (
+        error = self.writer.error or self.intake_error
+        status.level = DiagnosticStatus.ERROR if error else (
             DiagnosticStatus.WARN if self.queue_overflows else DiagnosticStatus.OK)
-        status.message = (f"writer failed: {self.writer.error}" if failed else
+        status.message = (f"recording failed: {error}" if error else
                           f"{len(self._recorded)} topics, {self.writer.written} messages written")
         status.values = [KeyValue(key=k, value=str(v)) for k, v in (
             ("received", self.received), ("written", self.writer.written),
