@@ -175,7 +175,8 @@ class Session:
         self._session_start = 0.0
         self.state = self._moving_state()
         self._event(f"session started ({settings.profile}, {self._target.mode} target range "
-                    f"{self._range_text(self._target)}, warm-up from {self._range_text(first)})"
+                    f"{self._range_text(self._target)}, warm-up from {self._range_text(first)}"
+                    + (f"; {self._target.note}" if self._target.note else "") + ")"
                     + (f": {reason}" if reason else ""))
         return Result(True, "session started")
 
@@ -264,9 +265,12 @@ class Session:
             if moving < 2.0 * MIN_MOVE_TIME:
                 return (f"cycle_period={settings.cycle_period:g} s leaves {moving:.2f} s for the two "
                         f"moves after the holds: at least {2 * MIN_MOVE_TIME:g} s needed")
-        for label, fraction in (("set range", 1.0), ("warm-up range", settings.warmup_start_fraction),
-                                ("load-reversal range", settings.reversal_range_fraction)):
-            cycle_range = self._scaled_range(accepted, fraction)
+        ranges = [("set range", self._scaled_range(accepted, 1.0)),
+                  ("warm-up range", self._scaled_range(accepted, settings.warmup_start_fraction)),
+                  ("load-reversal range", self._scaled_range(accepted, settings.reversal_range_fraction))]
+        if accepted.mode == CONTINUOUS:  # the widest oscillation before the switch to rotation
+            ranges.append(("widest oscillating range", AcceptedRange(*self._inner(), OSCILLATING)))
+        for label, cycle_range in ranges:
             start = self._start_point(self.strokes.q_min + 0.5 * self.strokes.rising_length, cycle_range)
             segments = self._cycle_segments(0.0, (start, 0.0, 0.0), cycle_range, settings, 1, False)
             reason = check_motion_limits(segments, self.linkage, settings.limits,

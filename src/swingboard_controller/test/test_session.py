@@ -80,10 +80,11 @@ def assert_continuous(make_session, commands, until):
     times, points, states = run(make_session(), until, commands)
     windows = changes(times, points, states)
     assert windows, "nothing happened"
+    assert_derivatives_consistent(times, points, {w1 for _, w1 in windows})
     session = make_session()
     pending = sorted(commands)
     previous, previous_t, t, checked = None, -1.0, 0.0, 0
-    for w0, w1 in [(w0 - 2e-3, w1 + 1e-3) for w0, w1 in windows]:
+    for w0, w1 in [(w0, w1 + 1e-5) for w0, w1 in windows]:   # the joint lies in (w0, w1]
         coarse = np.arange(t, max(w0, t), 1e-3)
         for t in np.concatenate([coarse, np.arange(max(w0, t), w1, STEP)]):
             while pending and pending[0][0] <= t:
@@ -97,6 +98,24 @@ def assert_continuous(make_session, commands, until):
             previous, previous_t = point, t
         t = w1
     return windows, checked
+
+
+def assert_derivatives_consistent(times, points, skip):
+    """Velocity and acceleration are the derivatives of what they go with (trapezoid rule over
+    each 1 ms step; the steps holding a segment joint are checked finely instead)."""
+    for i in range(1, len(points)):
+        if times[i] in skip:
+            continue
+        a, b, dt = points[i - 1], points[i], times[i] - times[i - 1]
+        # absolute tolerances cover a jerk step of up to 100 rad/s^3 inside the step (a joint passed
+        # during a slow-down ramp, labelled PAUSING, is not a window); a wrong derivative is larger
+        for value, rate, absolute in (("crank_angle", "crank_velocity", 1e-3),
+                                      ("crank_velocity", "crank_acceleration", 2e-2),
+                                      ("board_angle", "board_velocity", 1e-3)):
+            slope = (getattr(b, value) - getattr(a, value)) / dt
+            mean = 0.5 * (getattr(a, rate) + getattr(b, rate))
+            tolerance = absolute + 0.1 * abs(getattr(b, rate) - getattr(a, rate))
+            assert abs(slope - mean) < tolerance, f"{rate} is not d{value}/dt at t={times[i]:.3f}"
 
 
 def e_point_peaks(points, dt=1e-3):
@@ -122,7 +141,8 @@ def test_reference_is_c2_and_within_limits_for_random_sessions(
         event, event_time):
     settings = fast(flexion_deg=flexion, extension_deg=extension, board_speed_deg_s=speed,
                     hold_flexion=hold_flexion, hold_extension=hold_extension, warmup_start_fraction=fraction,
-                    range_step_deg=step, range_limit_policy="clamp", cycles=3,
+                    range_step_deg=step, range_limit_policy="clamp", cycles=0,
+                    session_duration=event_time + 6.0,                 # the event lands inside the session
                     speed_mode="cycle_period" if period_mode else "board_speed",
                     cycle_period=hold_flexion + hold_extension + 2 * 60.0 / speed)
     probe = sm.Session(LINKAGE, settings)
