@@ -4,11 +4,11 @@ On each BoardState (/swingboard/board_state) it computes a TorqueCommand from th
 TherapySetpoint, and publishes ControllerState (tracking errors, torque breakdown) beside it. It
 gives zero torque, with the reason in ControllerState and an event on /swingboard/events, while:
 the board state is older than ``max_state_age`` (a watchdog timer also covers board states that
-stop arriving), no setpoint has arrived yet, the SafetyStatus is not OK/WARN or is stale (stamp
-age or sequence not advancing within ``safety_timeout``), or the drive is not in Operation enabled.
-A setpoint that stops arriving once the session ran makes the controller hold the board where it
-is (reference frozen at the measured crank angle, event and WARN diagnostics) rather than drop it;
-the safety monitor decides about the stop.
+stop arriving), the SafetyStatus is not OK/WARN or is stale (stamp age or sequence not advancing
+within ``safety_timeout``), or the drive is not in Operation enabled. Without a fresh setpoint
+(none yet, or it stopped arriving) the controller holds the board where it is (reference frozen
+at the measured crank angle, event and WARN diagnostics) rather than drop it: a drive enabled
+with zero torque lets gravity swing the board; the safety monitor decides about stops.
 Sustained patient resistance calls /swingboard/session/load_reversal (async, never blocking).
 Parameters: docs/controller.md and config/controller.yaml.
 """
@@ -35,6 +35,7 @@ from .load_identification import IdentificationSettings
 from .model_based_controller import INTERACTION_SOURCES, BoardSample, ModelBasedController
 
 PROFILES = ("head", "arm")
+EVENT_REPEAT_TIME = 2.0                  # s, shortest interval between two events of one cause
 
 PARAMETERS = [
     ParameterSpec("linkage_config", "", "path to the linkage design YAML; empty = swingboard_dynamics' "
@@ -55,8 +56,8 @@ PARAMETERS = [
     ParameterSpec("max_time_step", 0.003, "s, longest measured step the integral/filter/rate limit "
                   "advance by (a missed cycle never kicks)", 0.0005, 0.05),
     ParameterSpec("max_state_age", 0.02, "s, older board state -> zero torque", 0.002, 1.0),
-    ParameterSpec("setpoint_timeout", 0.05, "s, older setpoint -> hold the board at the measured "
-                  "position", 0.002, 1.0),
+    ParameterSpec("setpoint_timeout", 0.05, "s, older (or no) setpoint -> hold the board at the "
+                  "measured position", 0.002, 1.0),
     ParameterSpec("safety_timeout", 0.1, "s, SafetyStatus older (stamp or last sequence change) -> zero "
                   "torque", 0.01, 2.0),
     ParameterSpec("watchdog_period", 0.01, "s, period of the board-state watchdog timer", 0.001, 0.5,
@@ -146,6 +147,7 @@ class ControllerNode(Node):
         self._last_board = None          # (stamp s, received monotonic)
         self._drive_applying = False
         self._reason_key = None
+        self._reason_reported = {}       # zero-torque cause -> monotonic time of its last event
         self._counts = {"cycles": 0, "zero_torque": 0, "saturated": 0, "load_reversals": 0}
 
         self._torque_pub = self.create_publisher(TorqueCommand, names.TORQUE_COMMAND, qos.CONTROL)
@@ -256,8 +258,6 @@ class ControllerNode(Node):
             return f"safety status sequence not advancing for {timeout * 1e3:.0f} ms"
         if level not in (SafetyStatus.LEVEL_OK, SafetyStatus.LEVEL_WARN):
             return "safety status STOP"
-        if self._setpoint is None:
-            return "no setpoint received"
         if board.drive_state != BoardState.DRIVE_OPERATION_ENABLED:
             return f"drive not in operation enabled (state {board.drive_state})"
         return ""
@@ -271,9 +271,10 @@ class ControllerNode(Node):
         if reason:
             result = self._controller.inhibit(reason)
         else:
-            # Where torque starts on enable: what the drive applies, or (brake was holding) the
-            # model's holding torque, so releasing the brake does not let the board sag.
-            applied = (msg.commanded_torque if self._drive_applying
+            # Where torque starts on enable: the torque the drive applies, or, when it applies none
+            # (brake holding, or zero torque after an inhibit), the model's holding torque, so the
+            # board neither sags at brake release nor keeps falling while the law blends in.
+            applied = (msg.commanded_torque if self._drive_applying and msg.commanded_torque != 0.0
                        else self._controller.holding_torque(msg.crank_angle))
             sample = BoardSample(stamp, msg.crank_angle, msg.crank_velocity, msg.crank_acceleration,
                                  msg.measured_torque, applied)
@@ -289,17 +290,19 @@ class ControllerNode(Node):
 
     def _reference(self, now: float, monotonic: float, board: BoardState) -> Reference:
         """The setpoint's reference while it is fresh, else a hold at the measured crank angle."""
-        setpoint, received = self._setpoint
         timeout = self._values["setpoint_timeout"]
-        if monotonic - received < timeout and abs(now - stamp_seconds(setpoint.header.stamp)) < timeout:
+        setpoint, received = self._setpoint if self._setpoint else (None, -math.inf)
+        if setpoint is not None and (monotonic - received < timeout
+                                     and abs(now - stamp_seconds(setpoint.header.stamp)) < timeout):
             if self._hold is not None:
                 self._hold = None
                 self._event("controller: setpoint fresh again: following it")
             return Reference(setpoint.crank_angle, setpoint.crank_velocity, setpoint.crank_acceleration)
         if self._hold is None:
             self._hold = Reference(board.crank_angle, 0.0, 0.0)
-            self._event(f"controller: setpoint stale (older than {timeout * 1e3:.0f} ms): holding the "
-                        f"board at crank angle {board.crank_angle:.4f} rad")
+            why = "no setpoint received" if setpoint is None else \
+                f"setpoint stale (older than {timeout * 1e3:.0f} ms)"
+            self._event(f"controller: {why}: holding the board at crank angle {board.crank_angle:.4f} rad")
         return self._hold
 
     def _watchdog(self) -> None:
@@ -356,8 +359,13 @@ class ControllerNode(Node):
         key = output.zero_torque_reason.split(":")[0].split(" (")[0]
         if key != self._reason_key:
             self._reason_key = key
-            self._event(f"controller: zero torque: {output.zero_torque_reason}" if key
-                        else f"controller: torque on ({mode})")
+            # One event per cause and EVENT_REPEAT_TIME: causes alternating every cycle (a late
+            # state while the drive is disabled) must not flood the event log.
+            now = time.monotonic()
+            if now - self._reason_reported.get(key, -math.inf) >= EVENT_REPEAT_TIME:
+                self._reason_reported[key] = now
+                self._event(f"controller: zero torque: {output.zero_torque_reason}" if key
+                            else f"controller: torque on ({mode})")
         if result.interaction is not None and result.interaction.reversal_requested:
             self._request_load_reversal(result.interaction.reason)
 
@@ -401,7 +409,7 @@ class ControllerNode(Node):
         status = DiagnosticStatus(name=f"{self.get_name()}: control", hardware_id="swingboard")
         status.level = DiagnosticStatus.WARN if output_reason or self._hold else DiagnosticStatus.OK
         status.message = (f"zero torque: {output_reason}" if output_reason else
-                          "holding: setpoint stale" if self._hold else "torque on")
+                          "holding the board: no fresh setpoint" if self._hold else "torque on")
         status.values = [KeyValue(key=key, value=str(value)) for key, value in self._counts.items()]
         status.values.append(KeyValue(key="mode", value=self._controller.law.mode))
         status.values.append(KeyValue(key="profile", value=self._profile))
