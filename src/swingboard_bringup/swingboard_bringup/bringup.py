@@ -175,6 +175,16 @@ class Session:
             raise BringupError(f"{service} refused: {response.message}")
         return response.message
 
+    def bring_up(self, config_dir: pathlib.Path) -> None:
+        """Start every node, wait until ready, enable the driver, wait for the safety OK."""
+        self.client = RosClient("swingboard_session", own_signals=True)
+        self.watch()
+        self.start_nodes(config_dir)
+        self.wait_ready()
+        self.driver_transition(Transition.TRANSITION_CONFIGURE, "configure")
+        self.driver_transition(Transition.TRANSITION_ACTIVATE, "activate")
+        self.wait_safety_ok()
+
     # --- the session ----------------------------------------------------------------------
     def run_session(self, timeout_sec: float) -> str:
         """Start the session and follow it to its end; returns how it ended."""
@@ -218,6 +228,14 @@ class Session:
                 self._try(lambda: self.driver_transition(Transition.TRANSITION_DEACTIVATE, "deactivate"))
         return self.processes.stop_all(STOP_ORDER)
 
+    def close(self) -> dict:
+        """Ordered shutdown, then release the ROS client; returns the nodes' exit codes."""
+        codes = self.shutdown()
+        if self.client is not None:
+            self.client.__exit__(None, None, None)
+            self.client = None
+        return codes
+
     def _driver_state(self) -> int | None:
         """The driver's lifecycle state id, or None when it does not answer."""
         try:
@@ -258,8 +276,13 @@ def _report(run_dir: pathlib.Path) -> None:
         print(f"report: {report_dir}")
 
 
+def parse_args(argv=None):
+    """The command line of ``swingboard-session`` (also used by the system tests)."""
+    return _parser().parse_args(argv)
+
+
 def main(argv=None) -> int:
-    args = _parser().parse_args(argv)
+    args = parse_args(argv)
     root = _repo_root()
     config_dir = args.config_dir or root / "config"
     runs_dir = args.runs_dir or root / "runs"
@@ -272,22 +295,14 @@ def main(argv=None) -> int:
     outcome = "not started"
     print(f"swingboard-session: run directory {run_dir} (ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID', '0')})")
     try:
-        session.client = RosClient("swingboard_session", own_signals=True)
-        session.watch()
-        session.start_nodes(config_dir)
-        session.wait_ready()
-        session.driver_transition(Transition.TRANSITION_CONFIGURE, "configure")
-        session.driver_transition(Transition.TRANSITION_ACTIVATE, "activate")
-        session.wait_safety_ok()
+        session.bring_up(config_dir)
         outcome = session.run_session(args.timeout or _estimated_length(args) * 3 + 60.0)
     except (BringupError, ServiceError) as error:
         outcome = f"failed: {error}"
     finally:
         if sys.stdout.isatty():
             print()
-        codes = session.shutdown()
-        if session.client is not None:
-            session.client.__exit__(None, None, None)
+        codes = session.close()
     print(f"swingboard-session: session {outcome}")
     print("node exit codes: " + ", ".join(f"{name}={code}" for name, code in codes.items()))
     print(f"logs: {run_dir / 'logs'}")

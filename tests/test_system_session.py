@@ -1,0 +1,37 @@
+"""End to end: a whole head session on the simulated bed (real processes, real topics, a real bag)."""
+import math
+
+import pytest
+from swingboard_common import names
+from swingboard_msgs.msg import SafetyStatus
+
+pytestmark = [pytest.mark.node, pytest.mark.slow]
+
+
+def test_full_head_session_reaches_its_range_tracks_well_and_records_everything(bed, read_bag):
+    session = bed("--cycles", "2")
+    outcome = session.run_session(timeout_sec=120.0)
+    codes = session.close()
+    assert outcome == "completed"
+    assert all(code == 0 for code in codes.values()), codes
+
+    bag = read_bag(session.run_dir)
+    for topic in (names.SETPOINT, names.TORQUE_COMMAND, names.BOARD_STATE, names.SAFETY_STATUS,
+                  names.SESSION_STATUS, names.CONTROLLER_STATE):
+        assert bag.get(topic), f"{topic} missing from the bag"
+
+    board_angles = [math.degrees(m.board_angle) for _, m in bag[names.BOARD_STATE]]
+    assert max(board_angles) > 14.0 and min(board_angles) < -14.0      # the 15/15 deg range reached
+
+    statuses = [m for _, m in bag[names.SESSION_STATUS]]
+    assert max(m.cycle for m in statuses) == 2 and statuses[-1].state_name == "IDLE"
+
+    # Tracking while torque was given, during the motion.
+    errors = [m.board_angle_error for _, m in bag[names.CONTROLLER_STATE] if not m.zero_torque_reason]
+    rms_deg = math.degrees(math.sqrt(sum(e * e for e in errors) / len(errors)))
+    assert len(errors) > 1000 and rms_deg < 0.3, rms_deg
+
+    # No safety event once the monitor was armed: never a STOP after the first OK.
+    levels = [m.level for _, m in bag[names.SAFETY_STATUS]]
+    first_ok = levels.index(SafetyStatus.LEVEL_OK)
+    assert SafetyStatus.LEVEL_STOP not in levels[first_ok:]
