@@ -145,6 +145,16 @@ class Session:
         if stop and self.state in SESSION_STATES:
             self.fault(reason or "safety STOP")
 
+    @property
+    def measured_crank_angle(self) -> float | None:
+        """The latest measured crank angle (rad, unwrapped), None before the first board state."""
+        return self._measured
+
+    @property
+    def safety_ok(self) -> bool:
+        """True once the latest safety status was OK or WARN."""
+        return self._safety_stop is False
+
     # ------------------------------------------------------------------ commands
     def start(self, now: float, reason: str = "") -> Result:
         """Start a session from where the board is (IDLE or FAULTED after the safety reset)."""

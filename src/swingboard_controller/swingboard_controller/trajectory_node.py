@@ -182,7 +182,7 @@ class TrajectoryGeneratorNode(Node):
 
     # ------------------------------------------------------------- outputs
     def _on_control_tick(self) -> None:
-        now = self._now()
+        now, stamp = self._now(), self.get_clock().now()   # the stamp is the instant sampled
         if self._previous_tick is not None:
             gap = now - self._previous_tick
             self._longest_gap = max(self._longest_gap, gap)
@@ -203,7 +203,7 @@ class TrajectoryGeneratorNode(Node):
                                   crank_acceleration=point.crank_acceleration, board_angle=point.board_angle,
                                   board_velocity=point.board_velocity, profile=self.session.settings.profile,
                                   cycle_index=point.cycle, phase=point.phase)
-        message.header.stamp = self.get_clock().now().to_msg()
+        message.header.stamp = stamp.to_msg()
         message.header.frame_id = names.TRAJECTORY_GENERATOR
         self._setpoint_publisher.publish(message)
         if self.session.events:

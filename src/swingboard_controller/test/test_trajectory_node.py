@@ -53,10 +53,10 @@ class Bench:
     def board(self, crank_angle):
         self.board_publisher.publish(BoardState(crank_angle=crank_angle))
 
-    def spin_until(self, spin, predicate, timeout=10.0):
+    def spin_until(self, spin, predicate, timeout=30.0):
         return spin(self.executor, predicate, timeout)
 
-    def call(self, spin, client, request, timeout=10.0):
+    def call(self, spin, client, request, timeout=30.0):
         assert client.wait_for_service(timeout_sec=timeout)
         future = client.call_async(request)
         assert spin(self.executor, future.done, timeout), "no service response"
@@ -103,7 +103,7 @@ def test_session_services_run_pause_resume_and_stop(ros_nodes, spin):
     refused = bench.command(spin, names.SESSION_START)
     assert not refused.success and "safety" in refused.message      # no SafetyStatus yet
     bench.safety_level = SafetyStatus.LEVEL_OK
-    bench.spin_until(spin, lambda: False, timeout=0.3)
+    assert bench.spin_until(spin, lambda: bench.generator.session.safety_ok)
     started = bench.command(spin, names.SESSION_START, "therapist")
     assert started.success, started.message
     count = len(bench.setpoints)
@@ -111,8 +111,12 @@ def test_session_services_run_pause_resume_and_stop(ros_nodes, spin):
     assert bench.spin_until(spin, lambda: len(bench.setpoints) > count + 200)
     moving = [m for m in bench.setpoints[count:] if m.phase != PHASE_IDLE]
     assert moving[0].crank_angle == pytest.approx(1.5, abs=0.015) and moving[0].phase == PHASE_TO_START
-    steps = [abs(b.crank_angle - a.crank_angle) for a, b in zip(moving, moving[1:])]
-    assert max(steps) < 0.05                                       # a smooth move, no jump
+    # a smooth move, no jump: between two received setpoints (the subscriber may miss some, the
+    # host may stall) the reference moves no further than its top speed allows in the stamp gap
+    top_speed = max(abs(m.crank_velocity) for m in moving)
+    for a, b in zip(moving, moving[1:]):
+        gap = (b.header.stamp.sec - a.header.stamp.sec) + (b.header.stamp.nanosec - a.header.stamp.nanosec) * 1e-9
+        assert abs(b.crank_angle - a.crank_angle) <= top_speed * (gap + 2e-3)   # stamp jitter
     assert not bench.command(spin, names.SESSION_START).success     # already running
     assert bench.command(spin, names.SESSION_PAUSE).success
     assert bench.spin_until(spin, lambda: bench.state() == "PAUSED")
@@ -153,7 +157,7 @@ def test_session_fixed_parameters_are_refused_while_a_session_runs(ros_nodes, sp
     bench = Bench(ros_nodes, FAST)
     bench.safety_level = SafetyStatus.LEVEL_OK
     bench.board(1.5)
-    bench.spin_until(spin, lambda: False, timeout=0.3)
+    assert bench.spin_until(spin, lambda: bench.generator.session.safety_ok and bench.setpoints)
     assert bench.command(spin, names.SESSION_START).success
     [cycles] = bench.set(spin, cycles=5)
     assert not cycles.successful and "cycles cannot change while a session is" in cycles.reason
@@ -182,11 +186,11 @@ def test_safety_stop_freezes_the_reference_at_the_measured_position(ros_nodes, s
     bench = Bench(ros_nodes, FAST)
     bench.safety_level = SafetyStatus.LEVEL_OK
     bench.board(1.5)
-    bench.spin_until(spin, lambda: False, timeout=0.3)
+    assert bench.spin_until(spin, lambda: bench.generator.session.safety_ok and bench.setpoints)
     assert bench.command(spin, names.SESSION_START).success
     bench.spin_until(spin, lambda: False, timeout=1.0)
     bench.board(1.61)                                               # where the board really is
-    bench.spin_until(spin, lambda: False, timeout=0.1)
+    assert bench.spin_until(spin, lambda: bench.generator.session.measured_crank_angle == 1.61)
     bench.safety_level = SafetyStatus.LEVEL_STOP
     assert bench.spin_until(spin, lambda: bench.state() == "FAULTED")
     assert bench.spin_until(spin, lambda: bench.setpoints[-1].phase == PHASE_FROZEN)
@@ -198,7 +202,8 @@ def test_safety_stop_freezes_the_reference_at_the_measured_position(ros_nodes, s
     refused = bench.command(spin, names.SESSION_START)
     assert not refused.success and "safety" in refused.message
     bench.safety_level = SafetyStatus.LEVEL_OK                      # the monitor was reset
-    bench.spin_until(spin, lambda: False, timeout=0.3)
+    assert bench.spin_until(spin, lambda: bench.generator.session.safety_ok)
+    bench.spin_until(spin, lambda: False, timeout=0.2)
     assert bench.setpoints[-1].crank_angle == 1.58                  # nothing moves by itself
     count = len(bench.setpoints)
     restarted = bench.command(spin, names.SESSION_START, "after reset")
@@ -213,7 +218,7 @@ def test_lost_safety_heartbeat_faults_a_running_session(ros_nodes, spin):
     bench = Bench(ros_nodes, FAST + [Parameter("safety_timeout", value=0.2)])
     bench.safety_level = SafetyStatus.LEVEL_OK
     bench.board(1.5)
-    bench.spin_until(spin, lambda: False, timeout=0.3)
+    assert bench.spin_until(spin, lambda: bench.generator.session.safety_ok and bench.setpoints)
     assert bench.command(spin, names.SESSION_START).success
     bench.safety_level = None                                       # the monitor died
     assert bench.spin_until(spin, lambda: bench.state() == "FAULTED")

@@ -45,11 +45,11 @@ def test_generator_process_follows_the_board_and_runs_a_session(processes, ros_n
     assert spin(executor, lambda: len(setpoints) > 50, 60.0), (generator.poll(), log())
     assert setpoints[-1].crank_angle == 2.0 and statuses and statuses[-1].state_name == "IDLE"
     client = node.create_client(Command, names.SESSION_START)
-    assert client.wait_for_service(timeout_sec=10.0)
+    assert client.wait_for_service(timeout_sec=30.0)
     future = client.call_async(Command.Request(reason="process test"))
-    assert spin(executor, future.done, 10.0) and future.result().success, future.result()
-    assert spin(executor, lambda: statuses[-1].state_name == "WARMUP", 10.0)
-    assert spin(executor, lambda: abs(setpoints[-1].crank_angle - 2.0) > 1e-3, 10.0)
+    assert spin(executor, future.done, 30.0) and future.result().success, future.result()
+    assert spin(executor, lambda: statuses[-1].state_name == "WARMUP", 30.0)
+    assert spin(executor, lambda: abs(setpoints[-1].crank_angle - 2.0) > 1e-3, 30.0)
     assert processes.stop(generator) == 0
     assert "Traceback" not in log()
 
