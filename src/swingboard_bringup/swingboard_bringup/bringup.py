@@ -189,6 +189,10 @@ class Session:
     def run_session(self, timeout_sec: float) -> str:
         """Start the session and follow it to its end; returns how it ended."""
         self.command(names.SESSION_START, f"swingboard-session: {self.args.cycles} cycles")
+        return self.follow_session(timeout_sec)
+
+    def follow_session(self, timeout_sec: float) -> str:
+        """Follow a started session with the progress line until it ends; returns how it ended."""
         left_idle = False
         deadline = time.monotonic() + timeout_sec
         last_print = 0.0
