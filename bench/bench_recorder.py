@@ -212,6 +212,8 @@ def main() -> int:
         print(f"throughput: {total_recorded / result['elapsed']:.0f} messages/s over {result['elapsed']:.1f} s")
         print(f"recorder CPU: {100 * result['cpu_share']:.1f} % of one core; bag {size / 2**20:.1f} MiB; "
               f"recorder exit code {result['exit_code']}; problems: {bag.problems or 'none'}")
+        closing = [line for line in (work / "recorder.log").read_text().splitlines() if "queue overflows" in line]
+        print(f"recorder's own count: {closing[-1].split(']: ', 1)[-1] if closing else 'no closing line'}")
         if args.baseline_duration > 0:
             baseline = measure([sys.executable, "-c", NULL_SUBSCRIBER], args.baseline_duration, work,
                                "baseline", args.publisher_depth)
