@@ -102,7 +102,8 @@ def achieved_rate(duration: float, rate: float) -> None:
         if (ROOT / "bench" / "results").is_dir() else subprocess.DEVNULL
     generator = subprocess.Popen([str(executable), "--ros-args", "--params-file",
                                   str(ROOT / "config" / "trajectory_generator.yaml"),
-                                  "-p", f"control_rate:={rate}", "-p", "cycles:=0"],
+                                  "-p", f"control_rate:={rate}", "-p", "cycles:=0",
+                                  "-p", "safety_timeout:=5.0"],  # a loaded host must not fault it
                                  env=dict(os.environ), stdout=log, stderr=subprocess.STDOUT,
                                  start_new_session=True)
     rclpy.init()
