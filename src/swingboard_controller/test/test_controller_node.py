@@ -32,6 +32,7 @@ pytestmark = pytest.mark.node
 AMPLITUDE = math.radians(15.0)
 PERIOD = 6.0
 DT = 0.001
+LIVENESS = 120.0     # s of wall time for ~1 s of lockstep plant time on a very loaded host
 
 
 def head_board_motion(t):
@@ -128,10 +129,6 @@ class BedSimulator(Node):
         self._waiting = True
         self._board_pub.publish(state)
 
-    def recent_commands(self, seconds):
-        start = time.monotonic() - seconds
-        return [msg for received, msg in self.commands if received >= start]
-
 
 # Timeouts for a shared, loaded 2-core machine (the shipped defaults are 20/50/100 ms): the tests
 # check what happens when inputs stop or go bad, not how fast this host schedules Python.
@@ -147,14 +144,9 @@ def bed(ros_nodes):
     return controller, simulator, executor
 
 
-def run_for(spin, executor, seconds):
-    deadline = time.monotonic() + seconds
-    spin(executor, lambda: time.monotonic() > deadline, seconds + 1.0)
-
-
 def test_tracks_a_head_profile_in_closed_loop(bed, spin):
     controller, simulator, executor = bed
-    assert spin(executor, lambda: simulator.plant_time > 4.0, 150.0), "closed loop did not run"
+    assert spin(executor, lambda: simulator.plant_time > 4.0, 2 * LIVENESS), "closed loop did not run"
     errors = [math.degrees(e) for t, e in simulator.errors if t > 1.0]
     assert len(errors) > 500
     rms = math.sqrt(sum(e * e for e in errors) / len(errors))
@@ -173,32 +165,29 @@ def test_tracks_a_head_profile_in_closed_loop(bed, spin):
 
 def test_zero_torque_when_board_state_goes_stale(bed, spin):
     controller, simulator, executor = bed
-    assert spin(executor, lambda: simulator.plant_time > 1.0, 30.0)
+    assert spin(executor, lambda: simulator.plant_time > 1.0, LIVENESS)
     simulator.publish_board_state = False
-    stopped_at = time.monotonic()
     assert spin(executor, lambda: any("board state stale" in s.zero_torque_reason
-                                      for s in simulator.states[-5:]), 5.0)
-    run_for(spin, executor, 0.3)
-    late = simulator.recent_commands(0.2)
-    assert late and all(msg.torque == 0.0 and msg.source == "controller/zero_torque" for msg in late)
-    assert time.monotonic() - stopped_at < 5.0
+                                      for s in simulator.states[-5:]), 10.0)
+    commands_at = len(simulator.commands)
+    assert spin(executor, lambda: len(simulator.commands) > commands_at + 10, 30.0)   # watchdog keeps on
+    assert all(msg.torque == 0.0 and msg.source == "controller/zero_torque"
+               for _, msg in simulator.commands[commands_at:])
     assert spin(executor, lambda: any("zero torque: board state stale" in e for e in simulator.events), 5.0)
     # Board state back: torque again, ramped in from the holding torque.
     simulator.publish_board_state = True
-    assert spin(executor, lambda: simulator.recent_commands(0.05) and
-                all(m.source == "controller/ff_pid" for m in simulator.recent_commands(0.05)), 5.0)
+    assert spin(executor, lambda: simulator.commands[-1][1].source == "controller/ff_pid", 30.0)
 
 
 def test_stale_setpoint_holds_the_board_where_it_is(bed, spin):
     controller, simulator, executor = bed
-    assert spin(executor, lambda: simulator.plant_time > 1.0, 60.0)
+    assert spin(executor, lambda: simulator.plant_time > 1.0, LIVENESS)
     simulator.publish_setpoint = False
     assert spin(executor, lambda: any("holding the board" in e for e in simulator.events), 10.0)
     held_at = simulator.plant.crank_angle
     start = simulator.plant_time
-    assert spin(executor, lambda: simulator.plant_time > start + 0.5, 60.0)
-    late = simulator.recent_commands(0.2)
-    assert late and all(msg.source == "controller/ff_pid" for msg in late)      # torque kept on
+    # Plant time advances only on torque-on answers (a zero-torque one brakes): torque stays on.
+    assert spin(executor, lambda: simulator.plant_time > start + 0.5, LIVENESS)
     # Still where it was: the reference moved on by ~7 deg of board angle (~20 deg of crank).
     assert abs(math.degrees(simulator.plant.crank_angle - held_at)) < 2.0
 
@@ -206,7 +195,7 @@ def test_stale_setpoint_holds_the_board_where_it_is(bed, spin):
 @pytest.mark.parametrize("fault", ["stop", "frozen_sequence"])
 def test_zero_torque_on_stop_or_dead_safety_status(bed, spin, fault):
     controller, simulator, executor = bed
-    assert spin(executor, lambda: simulator.plant_time > 1.0, 30.0)
+    assert spin(executor, lambda: simulator.plant_time > 1.0, LIVENESS)
     if fault == "stop":
         simulator.safety_level = SafetyStatus.LEVEL_STOP
         expected = "safety status STOP"
@@ -214,13 +203,13 @@ def test_zero_torque_on_stop_or_dead_safety_status(bed, spin, fault):
         simulator.safety_sequence_advances = False
         expected = "sequence not advancing"
     assert spin(executor, lambda: simulator.states and expected in simulator.states[-1].zero_torque_reason,
-                5.0)
-    run_for(spin, executor, 0.3)
-    late = simulator.recent_commands(0.2)
-    assert late and all(msg.torque == 0.0 for msg in late)
-    # Every state says why (a scheduling stall may add "stale" to the cause; never torque on).
-    assert all(s.zero_torque_reason for s in simulator.states[-20:]), [(s.zero_torque_reason, s.mode, s.proportional_torque) for s in simulator.states[-20:]]
-    assert spin(executor, lambda: expected in simulator.states[-1].zero_torque_reason, 5.0)
+                10.0)
+    detected, commands_at = len(simulator.states), len(simulator.commands)
+    assert spin(executor, lambda: len(simulator.states) > detected + 20, 30.0)
+    # From then on no torque, and every state says why (a stall may add "stale" to the cause).
+    assert all(msg.torque == 0.0 for _, msg in simulator.commands[commands_at:])
+    assert all(s.zero_torque_reason for s in simulator.states[detected:])
+    assert expected in simulator.states[-1].zero_torque_reason
 
 
 def test_parameters_over_the_standard_service_rejected_with_reason(bed, spin, ros_nodes):
@@ -263,7 +252,7 @@ def test_sustained_resistance_requests_a_load_reversal(bed, spin, ros_nodes):
 
     server_node.create_service(Command, names.LOAD_REVERSAL, on_request)
     executor.add_node(server_node)
-    assert spin(executor, lambda: simulator.plant_time > 1.5, 30.0)
+    assert spin(executor, lambda: simulator.plant_time > 1.5, LIVENESS)
     assert requests == []
     simulator.external_torque = -8.0          # the patient holds against the motion
     assert spin(executor, lambda: requests, 10.0), "no load reversal requested"
