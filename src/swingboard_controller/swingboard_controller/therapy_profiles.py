@@ -96,9 +96,10 @@ PROFILES: dict[str, dict[str, object]] = {
     "head": {"flexion_deg": 28.0, "extension_deg": 38.0, "rest_deg": 0.0, "board_speed_deg_s": 2.0,
              "hold_flexion": 2.0, "hold_extension": 2.0, "warmup_start_fraction": 0.5,
              "range_step_deg": 2.0},
-    # Arm-rest board (shoulder/elbow passive motion): symmetric 25 deg each way, a little faster
+    # Arm-rest board (shoulder/elbow passive motion): symmetric 22 deg each way (inside the shipped
+    # linkage's +/-25.9 deg reach, so it runs oscillating without clamping), a little faster
     # (3 deg/s = 180 deg/min), shorter holds, gentler warm-up start.
-    "arm": {"flexion_deg": 25.0, "extension_deg": 25.0, "rest_deg": 0.0, "board_speed_deg_s": 3.0,
+    "arm": {"flexion_deg": 22.0, "extension_deg": 22.0, "rest_deg": 0.0, "board_speed_deg_s": 3.0,
             "hold_flexion": 1.0, "hold_extension": 1.0, "warmup_start_fraction": 0.4,
             "range_step_deg": 2.0},
 }

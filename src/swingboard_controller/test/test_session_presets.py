@@ -25,7 +25,7 @@ def test_settings_table_and_dataclass_agree():
 def test_profiles_set_their_defaults_and_differ():
     head, arm = for_profile("head"), for_profile("arm")
     assert (head.flexion_deg, head.extension_deg) == (28.0, 38.0)           # the paper's cervical range
-    assert (arm.profile, arm.flexion_deg, arm.board_speed_deg_s) == ("arm", 25.0, 3.0)
+    assert (arm.profile, arm.flexion_deg, arm.board_speed_deg_s) == ("arm", 22.0, 3.0)
     with pytest.raises(PresetError, match="unknown profile 'leg'"):
         for_profile("leg")
     assert set(PROFILES) == set(SETTINGS["profile"].choices)
@@ -37,6 +37,7 @@ def test_paper_head_range_exceeds_the_shipped_linkage_and_is_refused_unless_clam
     assert "beyond the mechanism's reach" in reason
     clamped = for_profile("head").updated({"range_limit_policy": "clamp", "hold_flexion": 0.0})
     assert session.check_settings(clamped) == ""
+    assert session.check_settings(for_profile("arm")) == ""                  # arm fits the reach
 
 
 @pytest.mark.parametrize("name, value, message", [

@@ -172,8 +172,8 @@ def test_profile_and_preset_load_their_settings_while_idle(ros_nodes, spin):
     bench = Bench(ros_nodes, FAST + [Parameter("presets_directory", value=str(REPO / "config" / "presets"))])
     [arm] = bench.set(spin, profile="arm")
     assert arm.successful, arm.reason
-    assert bench.spin_until(spin, lambda: bench.generator.get_parameter("flexion_deg").value == 25.0)
-    assert bench.get(spin, "profile", "flexion_deg", "extension_deg", "board_speed_deg_s") == ["arm", 25.0, 25.0, 3.0]
+    assert bench.spin_until(spin, lambda: bench.generator.get_parameter("flexion_deg").value == 22.0)
+    assert bench.get(spin, "profile", "flexion_deg", "extension_deg", "board_speed_deg_s") == ["arm", 22.0, 22.0, 3.0]
     [preset] = bench.set(spin, preset="head_gentle")
     assert preset.successful, preset.reason
     assert bench.spin_until(spin, lambda: bench.generator.get_parameter("hold_flexion").value == 5.0)
