@@ -27,7 +27,7 @@ driver:
     following_window: 0.2        # rad
     following_time: 0.1          # s
     stale_hold_cycles: 2
-    stale_fault_cycles: 20
+    stale_fault_cycles: 50       # the bed: 20; sim_can on a shared, loaded host misses TPDO pairs for 20+ ms
     enable_timeout: 1.0          # s
     quick_stop_deceleration: 4.0 # rad/s^2 at the crank
     command_timeout: 0.02        # s
@@ -39,3 +39,4 @@ driver:
     initial_crank_angle: 0.0     # rad, simulated bed at power-up
     joint_state_decimation: 10
     realtime_priority: 40        # SCHED_FIFO for the 1 kHz threads (0 = normal scheduling)
+    realtime_cpu: 1              # pin those threads to CPU 1 (-1 = no pinning)

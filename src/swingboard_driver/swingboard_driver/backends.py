@@ -98,6 +98,7 @@ class BackendOptions:
     candump_log: str = ""
     initial_crank_angle: float = 0.0
     realtime_priority: int = 0        # SCHED_FIFO priority of the CAN receive threads (0 = normal)
+    realtime_cpu: int = -1            # CPU they are pinned to (-1 = none)
 
 
 def open_stack(options: BackendOptions, settings: LinkSettings, scaling: DriveScaling, make_plant) -> Stack:
@@ -131,7 +132,7 @@ def _sim_can_stack(options, settings, scaling, make_plant) -> Stack:
     drive_bus = can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
     emulator = EmulatedDrive(drive_bus, settings.drive_node_id, options.eds_path, make_plant, scaling,
                              initial_crank_angle=options.initial_crank_angle,
-                             realtime_priority=options.realtime_priority)
+                             realtime_priority=options.realtime_priority, realtime_cpu=options.realtime_cpu)
     emulator.start()
     master_bus = can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
     try:
@@ -146,7 +147,8 @@ def _sim_can_stack(options, settings, scaling, make_plant) -> Stack:
 
 def _can_stack(backend, inner, options, settings, scaling, simulated) -> Stack:
     bus = InstrumentedBus(inner, options.candump_log, options.can_channel)
-    link = CanOpenLink(bus, options.eds_path, settings, scaling, options.realtime_priority)
+    link = CanOpenLink(bus, options.eds_path, settings, scaling, options.realtime_priority,
+                       options.realtime_cpu)
     link.open()
     return Stack(link, backend, simulated, bus=bus, closers=[link.close])
 

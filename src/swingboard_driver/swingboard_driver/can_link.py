@@ -63,8 +63,9 @@ class CanOpenLink:
     simulated = False
 
     def __init__(self, bus: can.BusABC, eds_path: str, settings: LinkSettings, scaling: DriveScaling,
-                 realtime_priority: int = 0):
+                 realtime_priority: int = 0, realtime_cpu: int = -1):
         self.realtime_priority = realtime_priority
+        self.realtime_cpu = realtime_cpu
         self.bus = bus
         self.eds_path = eds_path
         self.settings = settings
@@ -211,7 +212,7 @@ class CanOpenLink:
 
     # -- receive (notifier thread) ---------------------------------------------------------------
     def _count(self, data):
-        make_current_thread_realtime(self.realtime_priority)   # the notifier thread, once
+        make_current_thread_realtime(self.realtime_priority, self.realtime_cpu)   # the notifier thread, once
         self.frames_received += 1
         self.bits += pdo.frame_bits(len(data))
 

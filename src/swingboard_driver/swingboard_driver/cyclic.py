@@ -49,9 +49,10 @@ class CyclicRunner:
     """Runs ``step(now)`` every ``period`` s in its own thread until :meth:`stop`."""
 
     def __init__(self, step: Callable[[float], None], period: float, name: str = "driver-cycle",
-                 realtime_priority: int = 0):
+                 realtime_priority: int = 0, realtime_cpu: int = -1):
         self.step = step
         self.realtime_priority = realtime_priority
+        self.realtime_cpu = realtime_cpu
         self.realtime_error: str | None = None
         self.period = period
         self.name = name
@@ -76,7 +77,7 @@ class CyclicRunner:
         return self._thread is not None and self._thread.is_alive()
 
     def _run(self):
-        self.realtime_error = make_current_thread_realtime(self.realtime_priority)
+        self.realtime_error = make_current_thread_realtime(self.realtime_priority, self.realtime_cpu)
         scheduled = time.monotonic()
         while not self._stop.is_set():
             now = time.monotonic()

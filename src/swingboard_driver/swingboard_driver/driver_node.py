@@ -30,6 +30,7 @@ from .cia402 import DriveState
 from .command_gate import CommandGate, GateSettings
 from .cyclic import CyclicRunner
 from .master import INHIBIT_SAFETY_NOT_OK, POWERED, DriveMaster, Supervision
+from .realtime import make_current_thread_realtime
 from .units import DriveScaling
 
 SPECS = [
@@ -75,6 +76,8 @@ SPECS = [
     ParameterSpec("joint_state_decimation", 10, "publish JointState every N cycles", 1, 1000),
     ParameterSpec("realtime_priority", 0, "SCHED_FIFO priority of the cyclic and CAN receive threads "
                   "(0 = normal scheduling; needs CAP_SYS_NICE)", 0, 99),
+    ParameterSpec("realtime_cpu", -1, "CPU the cyclic and CAN receive threads are pinned to (-1 = none); "
+                  "in sim_can master and emulated drive then stall together", -1, 1023),
 ]
 SPEC_BY_NAME = {spec.name: spec for spec in SPECS}
 EVENT_PERIOD = 0.05
@@ -145,7 +148,7 @@ class DriverNode(LifecycleNode):
             self._linkage = make_plant.dynamics.linkage
             options = BackendOptions(v["backend"], v["can_interface"], v["can_channel"], v["can_bitrate"],
                                      v["allow_sim_fallback"], v["eds_file"] or installed_eds(), v["candump_log"],
-                                     v["initial_crank_angle"], v["realtime_priority"])
+                                     v["initial_crank_angle"], v["realtime_priority"], v["realtime_cpu"])
             self._stack = open_stack(options, settings, scaling, make_plant)
             if self._stack.fallback_reason:
                 self.get_logger().error(self._stack.fallback_reason)
@@ -224,7 +227,8 @@ class DriverNode(LifecycleNode):
 
     def _start_cycle(self):
         self._runner = CyclicRunner(self._cycle, self.values["cycle_period"],
-                                    realtime_priority=self.values["realtime_priority"])
+                                    realtime_priority=self.values["realtime_priority"],
+                                    realtime_cpu=self.values["realtime_cpu"])
         self._runner.start()
 
     def _release(self):
@@ -474,6 +478,9 @@ def main(args=None):
     code = 0
     try:
         node = DriverNode()
+        # The executor thread takes the GIL too: if the host preempted it while holding the GIL,
+        # the real-time cycle would wait behind it (priority inversion), so it runs real-time, lower.
+        make_current_thread_realtime(max(0, node.values["realtime_priority"] - 1))
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         executor.spin()

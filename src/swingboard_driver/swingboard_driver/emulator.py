@@ -62,9 +62,11 @@ class EmulatedDrive:
 
     def __init__(self, bus: can.BusABC, node_id: int, eds_path: str, make_plant, scaling: DriveScaling,
                  initial_crank_angle: float = 0.0, position_offset: int = 0, sync_loss_cycles: int = 20,
-                 tick: float = 0.002, model_config: DriveModelConfig | None = None, realtime_priority: int = 0):
+                 tick: float = 0.002, model_config: DriveModelConfig | None = None, realtime_priority: int = 0,
+                 realtime_cpu: int = -1):
         self.bus = bus
         self.realtime_priority = realtime_priority
+        self.realtime_cpu = realtime_cpu
         self.node_id = node_id
         self.sync_loss_cycles = sync_loss_cycles
         self.tick = tick
@@ -218,7 +220,7 @@ class EmulatedDrive:
 
     # -- cyclic -------------------------------------------------------------------------------
     def _on_sync(self, can_id, data, timestamp):
-        make_current_thread_realtime(self.realtime_priority)   # the receive thread, once
+        make_current_thread_realtime(self.realtime_priority, self.realtime_cpu)   # the receive thread, once
         if pdo.SYNC_COB_ID in self.drop_rx or self.nmt_state != NMT_OPERATIONAL:
             return
         with self._lock:
@@ -265,7 +267,7 @@ class EmulatedDrive:
 
     # -- supervision thread ---------------------------------------------------------------------
     def _supervise(self):
-        make_current_thread_realtime(self.realtime_priority)
+        make_current_thread_realtime(self.realtime_priority, self.realtime_cpu)
         previous = time.monotonic()
         while self._running:
             time.sleep(self.tick)
