@@ -39,4 +39,4 @@ driver:
     initial_crank_angle: 0.0     # rad, simulated bed at power-up
     joint_state_decimation: 10
     realtime_priority: 40        # SCHED_FIFO for the 1 kHz threads (0 = normal scheduling)
-    realtime_cpu: 1              # pin those threads to CPU 1 (-1 = no pinning)
+    realtime_cpu: -1             # pin those threads to one CPU (-1 = no pinning; benefit not shown)
