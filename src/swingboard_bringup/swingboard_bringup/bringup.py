@@ -109,8 +109,10 @@ class Session:
             names.TRAJECTORY_GENERATOR: ([f"profile:={self.args.profile}"] if self.args.profile else [])
             + [f"cycles:={self.args.cycles}"],
         }
+        # The simulated bed runs on a shared computer: its timing tolerances (config/sim_timing.yaml).
+        timing = [str(config_dir / "sim_timing.yaml")] if backend != "socketcan" else []
         for node in START_ORDER:
-            argv = node_argv(node, config_dir, self.args.params_file,
+            argv = node_argv(node, config_dir, timing + self.args.params_file,
                              defaults.get(node, []) + overrides.get(node, []))
             self.processes.start(node, argv)
 

@@ -277,6 +277,15 @@ class ControlLaw:
         self._disable()
         return _zero_output(reason)
 
+    def standby(self, holding_torque: float) -> ControlOutput:
+        """The drive is not enabled yet: command ``holding_torque`` (N*m) as pure feed-forward.
+
+        Nothing is applied while the drive is disabled, but the first cycle after the brake
+        releases then already carries the board; the next update enables bumplessly from it.
+        """
+        self._disable()
+        return ControlOutput(holding_torque, holding_torque, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, False)
+
     def _disable(self) -> None:
         self._enabled = False
         self._last_torque = 0.0

@@ -5,7 +5,9 @@ TherapySetpoint, and publishes ControllerState (tracking errors, torque breakdow
 gives zero torque, with the reason in ControllerState and an event on /swingboard/events, while:
 the board state is older than ``max_state_age`` (a watchdog timer also covers board states that
 stop arriving), the SafetyStatus is not OK/WARN or is stale (stamp age or sequence not advancing
-within ``safety_timeout``), or the drive is not in Operation enabled. Without a fresh setpoint
+within ``safety_timeout``). While the drive is not in Operation enabled it commands the model's
+holding torque (source ``controller/standby``), which the driver applies only once it enables,
+so the brake never releases onto a zero command. Without a fresh setpoint
 (none yet, or it stopped arriving) the controller holds the board where it is (reference frozen
 at the measured crank angle, event and WARN diagnostics) rather than drop it: a drive enabled
 with zero torque lets gravity swing the board; the safety monitor decides about stops.
@@ -247,7 +249,7 @@ class ControllerNode(Node):
     def _now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
 
-    def _inhibit_reason(self, now: float, monotonic: float, board: BoardState) -> str:
+    def _inhibit_reason(self, now: float, monotonic: float) -> str:
         timeout = self._values["safety_timeout"]
         if self._safety is None:
             return "no safety status received"
@@ -258,18 +260,20 @@ class ControllerNode(Node):
             return f"safety status sequence not advancing for {timeout * 1e3:.0f} ms"
         if level not in (SafetyStatus.LEVEL_OK, SafetyStatus.LEVEL_WARN):
             return "safety status STOP"
-        if board.drive_state != BoardState.DRIVE_OPERATION_ENABLED:
-            return f"drive not in operation enabled (state {board.drive_state})"
         return ""
 
     def _on_board_state(self, msg: BoardState) -> None:
         now, monotonic = self._now(), time.monotonic()
         stamp = stamp_seconds(msg.header.stamp)
         self._last_board = (stamp, monotonic)
-        reason = self._inhibit_reason(now, monotonic, msg)
+        reason = self._inhibit_reason(now, monotonic)
         setpoint = self._setpoint[0] if self._setpoint else None
         if reason:
             result = self._controller.inhibit(reason)
+        elif msg.drive_state != BoardState.DRIVE_OPERATION_ENABLED:
+            # Safety is fine but the drive is not enabled yet: command the holding torque, so the
+            # command the driver applies when it releases the brake already carries the board.
+            result = self._controller.standby(msg.crank_angle)
         else:
             # Where torque starts on enable: the torque the drive applies, or, when it applies none
             # (brake holding, or zero torque after an inhibit), the model's holding torque, so the
@@ -328,7 +332,8 @@ class ControllerNode(Node):
         command.feedforward_torque = output.feedforward_torque
         command.feedback_torque = output.feedback_torque
         command.saturated = output.saturated
-        command.source = f"controller/{mode}" if output.torque_given else "controller/zero_torque"
+        command.source = (f"controller/{mode}" if self._drive_applying else "controller/standby") \
+            if output.torque_given else "controller/zero_torque"
         self._torque_pub.publish(command)
 
         state = ControllerState()

@@ -127,6 +127,11 @@ class ModelBasedController:
         self.detector.reset()
         return CycleResult(self.law.inhibit(reason), None)
 
+    def standby(self, crank_angle: float) -> CycleResult:
+        """Drive not enabled: the holding torque at ``crank_angle`` (see :meth:`ControlLaw.standby`)."""
+        self.detector.reset()
+        return CycleResult(self.law.standby(self.holding_torque(crank_angle)), None)
+
     def step(self, reference: Reference, sample: BoardSample, now: float) -> CycleResult:
         """One cycle on a measured board state (``now`` on the clock of ``sample.stamp``)."""
         state = MeasuredState(sample.stamp, sample.crank_angle, sample.crank_velocity,

@@ -1,0 +1,26 @@
+# Timing tolerances for the SIMULATED bed on a shared, non-real-time computer.
+#
+# swingboard-session (run.sh) loads this file after each node's own config/<node>.yaml when the
+# driver backend is sim_can or plant. The per-node files keep the values meant for the bed's own
+# computer; here every node runs as a Python process on a 2-core machine shared with other work,
+# whose scheduler was measured to stall a bare sleep loop by up to 0.2 s. Each watchdog below
+# still trips on a dead input, only later; the emulated drive and its plant run in the driver's
+# process, so a stall of that process stalls the simulated physics with it.
+controller:
+  ros__parameters:
+    max_state_age: 0.25        # s (bed: 0.02)
+    setpoint_timeout: 0.3      # s (bed: 0.05)
+    safety_timeout: 0.4        # s (bed: 0.1)
+driver:
+  ros__parameters:
+    command_timeout: 0.25      # s (bed: 0.02)
+    safety_timeout: 0.4        # s (bed: 0.1)
+    setpoint_timeout: 0.3      # s (bed: 0.05)
+    stale_fault_cycles: 250    # cycles (bed: 20)
+    rpdo_deadline: 0.3         # s, the emulated drive's RPDO deadline (bed: 0.02)
+    heartbeat_timeout_factor: 8.0   # x 50 ms (bed: 3)
+safety_monitor:
+  ros__parameters:
+    board_state_timeout: 0.2   # s, the shipped hard ceiling (bed: 0.1)
+    setpoint_timeout: 0.4      # s (bed: 0.2)
+    torque_command_timeout: 0.2   # s, the shipped hard ceiling (bed: 0.1)
