@@ -54,6 +54,8 @@ def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--duration", type=float, default=30.0, help="measurement window, s (default 30)")
     parser.add_argument("--settle", type=float, default=4.0, help="s after the session start before measuring")
+    parser.add_argument("--backend", choices=["sim_can", "plant"], default="sim_can",
+                        help="driver backend (default sim_can: the emulated CiA 402 drive on a virtual CAN bus)")
     parser.add_argument("--set", action="append", default=[], metavar="NODE:NAME:=VALUE",
                         help="extra parameter override (after the bench's session settings)")
     parser.add_argument("--keep-run", action="store_true", help="keep the run directory (bag, logs)")
@@ -298,7 +300,7 @@ def run(args, domain_id: int) -> int:
     runs_dir = pathlib.Path(tempfile.mkdtemp(prefix="bench_system-"))
     run_dir = runs_dir / "bench-system"
     run_dir.mkdir()
-    session_args = argparse.Namespace(profile=None, cycles=0, backend="sim_can", hardware=False, params_file=[],
+    session_args = argparse.Namespace(profile=None, cycles=0, backend=args.backend, hardware=False, params_file=[],
                                       set=SESSION_SETTINGS + args.set)
     session = Session(session_args, run_dir)
     signal.signal(signal.SIGINT, lambda *_: setattr(session, "interrupted", True))
@@ -306,7 +308,7 @@ def run(args, domain_id: int) -> int:
     baseline_path = run_dir / "bare_loop.npy"
     print(f"bench_system: ROS_DOMAIN_ID={domain_id}, run directory {run_dir}, host {os.cpu_count()} CPUs "
           f"(shared with other work), load average at start {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
-    print(f"  nodes: {', '.join(START_ORDER)} (config/<node>.yaml; driver backend sim_can, cycle "
+    print(f"  nodes: {', '.join(START_ORDER)} (config/<node>.yaml; driver backend {args.backend}, cycle "
           f"{period * 1e3:g} ms, SCHED_FIFO {priority}); trajectory_generator control_rate "
           f"{_config_value('trajectory_generator', 'control_rate')} Hz, profile "
           f"{_config_value('trajectory_generator', 'profile')} "
