@@ -222,30 +222,33 @@ def match_controller_inputs(controller: dict, board: dict, setpoint: dict, windo
     return Matches(board_match, setpoint_match)
 
 
-def match_applications(command: dict, board: dict, quantize, window_ns: int, field: str) -> np.ndarray:
-    """Index of the first BoardState whose ``field`` shows each TorqueCommand's torque, -1 = none.
+def match_applications(command: dict, board: dict, quantize, window_ns: int, field: str):
+    """Index of the first BoardState whose ``field`` shows a torque change, per TorqueCommand (-1 = none),
+    and which commands are identifiable changes.
 
-    The driver applies the latest fresh command each cycle, as an INT16 per mille of rated torque,
+    The driver applies the latest fresh command each cycle as an INT16 per mille of rated torque
     and reports it in ``commanded_torque``; the emulated drive reports what it applied back in
-    0x6077 (``measured_torque``). Only a command whose quantized torque no other command within
-    ``window_ns`` has is identifiable; it is sought in the board states stamped after it, up to
-    ``window_ns``. A command replaced before a cycle took it is not found (-1).
+    0x6077 (``measured_torque``). A command whose quantized torque differs from the previous
+    command's starts a change; when no other change to the same value starts within
+    ``window_ns``, the first board state after it showing that value is the one that took it.
+    Every other command (same value as the one before, ambiguous value, zero torque, or a change
+    replaced before a cycle took it) stays -1.
     """
     values = np.array([quantize(t) for t in command["torque"]])
-    given = command["given"]
-    result = np.full(len(values), -1)
     stamps = command["stamp"]
-    for i, (stamp, value) in enumerate(zip(stamps, values)):
-        if not given[i] or value == 0.0:
+    starts = np.flatnonzero(np.r_[True, values[1:] != values[:-1]] & command["given"] & (values != 0.0))
+    result, identifiable = np.full(len(values), -1), np.zeros(len(values), dtype=bool)
+    for i in starts:
+        stamp, value = stamps[i], values[i]
+        lo, hi = np.searchsorted(stamps[starts], [stamp - window_ns, stamp + window_ns])
+        if np.count_nonzero(values[starts[lo:hi]] == value) != 1:
             continue
-        c0, c1 = np.searchsorted(stamps, [stamp - window_ns, stamp + window_ns])
-        if np.count_nonzero(values[c0:c1] == value) != 1:
-            continue
+        identifiable[i] = True
         b0, b1 = np.searchsorted(board["stamp"], [stamp, stamp + window_ns], side="right")
         found = np.flatnonzero(board[field][b0:b1] == value)
         if len(found):
             result[i] = b0 + found[0]
-    return result
+    return result, identifiable
 
 
 # --- figures ---------------------------------------------------------------------------------------
@@ -484,8 +487,9 @@ def report(figures: dict, bag: dict, baseline_path: pathlib.Path, scaling, max_t
     matches = match_controller_inputs(controller, board, setpoint, window_ns)
     by_stamp = {int(s): i for i, s in enumerate(command["stamp"])}
     quantize = lambda torque: scaling.crank_torque(scaling.torque_per_mille(max(-max_torque, min(max_torque, torque))))
-    applied = match_applications(command, board, quantize, window_ns, "commanded_torque")
-    measured = match_applications(command, board, quantize, window_ns, "measured_torque")
+    applied, identifiable = match_applications(command, board, quantize, window_ns, "commanded_torque")
+    measured, _ = match_applications(command, board, quantize, window_ns, "measured_torque")
+    n_changes = np.count_nonzero(identifiable & in_window(command))
 
     rows = {k: [] for k in ("board_to_command", "setpoint_to_command", "command_to_applied", "command_to_measured",
                             "setpoint_to_measured", "board_to_measured")}
@@ -517,12 +521,12 @@ def report(figures: dict, bag: dict, baseline_path: pathlib.Path, scaling, max_t
     print("  matching: a ControllerState to the (BoardState, TherapySetpoint) pair whose float64 difference is its "
           "board_angle_error exactly; its TorqueCommand by the same stamp; the BoardState that applied "
           "(commanded_torque) / measured (measured_torque = drive's 0x6077) a command by its per-mille torque, for "
-          f"commands whose torque no other command within {MATCH_WINDOW * 1e3:.0f} ms has")
+          f"commands changing the torque to a value no other change within {MATCH_WINDOW * 1e3:.0f} ms has")
     print(f"  controller states in window {np.count_nonzero(controller_window)}: board state unmatched or "
           f"ambiguous {unmatched_board}, setpoint unmatched or ambiguous {unmatched_setpoint} (a hold repeats a setpoint)")
     print(f"  torque commands giving torque {given_in_window}: applied found {len(rows['command_to_applied'])}, "
-          f"measured found {len(rows['command_to_measured'])} (the rest: not identifiable, or replaced before a "
-          f"cycle took them)")
+          f"measured found {len(rows['command_to_measured'])} of {n_changes} identifiable torque changes "
+          f"(the rest: replaced before a cycle took them, or not received)")
     labels = {
         "board_to_command": "board state k -> torque command from it",
         "setpoint_to_command": "setpoint -> torque command using it",
