@@ -139,3 +139,26 @@ def test_nan_setpoints_stop_the_bed(bed, read_bag):
     assert _torque_off_time(bag, t_fault) - t_fault < ZERO_TORQUE_BOUND
     torques = [m.torque for _, m in bag[names.TORQUE_COMMAND]]
     assert all(math.isfinite(torque) for torque in torques)   # NaN never reached a command
+
+
+@pytest.mark.parametrize("command, fault", [
+    ("stop_heartbeat", BoardState.FAULT_DRIVE_HEARTBEAT_LOST),
+    ("emcy 0x8611", BoardState.FAULT_EMCY),                  # following error reported by the drive
+    ("drop tpdo", BoardState.FAULT_STALE_FEEDBACK),
+])
+def test_can_faults_end_in_zero_torque_and_are_latched_and_reported(bed, read_bag, command, fault):
+    session = bed("--cycles", "3", "--set", "driver:fault_injection:=true")
+    _run_until_moving(session)
+    t_fault = time.time()
+    response = session.client.call(Command, f"/{names.DRIVER}/inject_fault", Command.Request(reason=command))
+    assert response.success, response.message
+    session.client.spin_for(2.5)
+    bag = _finish(session, read_bag)
+
+    assert _torque_off_time(bag, t_fault) - t_fault < ZERO_TORQUE_BOUND
+    after = [m for _, m in bag[names.BOARD_STATE] if m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 > t_fault]
+    latched = [m for m in after if m.fault_flags & fault]
+    assert latched and all(m.fault_flags & fault for m in after[after.index(latched[0]):])
+    stops = _stops_after(bag, t_fault)
+    assert stops and stops[0].stop_category == SafetyStatus.STOP_CATEGORY_0
+    assert _diagnostics_mention(bag, "driver")

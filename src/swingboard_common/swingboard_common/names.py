@@ -42,6 +42,7 @@ DRIVER_INIT = "~/init"
 DRIVER_ENABLE = "~/enable"
 DRIVER_HALT = "~/halt"
 DRIVER_RECOVER = "~/recover"
+DRIVER_INJECT_FAULT = "~/inject_fault"            # swingboard_msgs/srv/Command (sim_can, fault_injection)
 
 # Joint names (sensor_msgs/JointState).
 CRANK_JOINT = "crank_joint"                         # the driven crank AB, angle unwrapped

@@ -1,12 +1,13 @@
 """QoS profiles of the swingboard topics.
 
 Control topics (setpoint, torque command, board state) are RELIABLE so the recorder can keep
-every message, with a short KEEP_LAST queue so a slow subscriber never makes a publisher block
-on stale data. The safety heartbeat is the same; receivers judge freshness by stamp and sequence.
+every message. Their KEEP_LAST history of 100 (0.1 s at 1 kHz) lets a reliable reader that was not
+scheduled for a while still get what it missed (with 10 the recorder lost messages in 10 ms
+stalls, measured by bench_recorder.py); a publisher never blocks on a slow subscriber. The safety heartbeat is the same; receivers judge freshness by stamp and sequence.
 """
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-CONTROL = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+CONTROL = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
                      reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 STATUS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                     reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)

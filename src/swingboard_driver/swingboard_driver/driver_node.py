@@ -22,7 +22,9 @@ from std_srvs.srv import Trigger
 from swingboard_common import names, qos
 from swingboard_common.parameters import ParameterSpec, declare_parameters, validate_choices
 from swingboard_msgs.msg import BoardState, SafetyStatus, TherapySetpoint, TorqueCommand
+from swingboard_msgs.srv import Command
 
+from . import fault_injection
 from .backends import BACKENDS, BackendError, BackendOptions, dynamics_plant_factory, open_stack
 from .board import board_kinematics
 from .can_link import LinkError, LinkSettings
@@ -37,6 +39,8 @@ SPECS = [
     ParameterSpec("backend", "sim_can", "socketcan (the bed), sim_can (emulated drive on a virtual CAN bus) "
                   "or plant (simulated plant, no CAN)", choices=BACKENDS),
     ParameterSpec("autostart", False, "configure and activate at start-up"),
+    ParameterSpec("fault_injection", False, "serve ~/inject_fault (sim_can only): tests and drills inject "
+                  "CAN faults into the emulated drive from outside the process", read_only=True),
     ParameterSpec("allow_sim_fallback", False, "if the CAN interface cannot be opened: true = run on the "
                   "simulated plant (reported loudly), false = configure fails"),
     ParameterSpec("can_interface", "socketcan", "python-can interface of the bed's bus"),
@@ -111,6 +115,7 @@ class DriverNode(LifecycleNode):
         self.create_service(Trigger, names.DRIVER_ENABLE, self._on_enable)
         self.create_service(Trigger, names.DRIVER_HALT, self._on_halt)
         self.create_service(Trigger, names.DRIVER_RECOVER, self._on_recover)
+        self.create_service(Command, names.DRIVER_INJECT_FAULT, self._on_inject_fault)
         self.create_timer(1.0, self._publish_diagnostics)
         self.create_timer(EVENT_PERIOD, self._drain_events)
         if self.values["autostart"]:
@@ -340,6 +345,23 @@ class DriverNode(LifecycleNode):
             response.success, response.message = False, "driver not active: activate it first"
             return response
         response.success, response.message = self._request("enable")
+        return response
+
+    def _on_inject_fault(self, request, response):
+        """``reason`` is a fault_injection command; refused unless enabled and on sim_can."""
+        if not self.values["fault_injection"]:
+            response.success, response.message = False, "fault injection is off (parameter fault_injection)"
+            return response
+        stack = self._stack
+        try:
+            response.message = fault_injection.apply(
+                request.reason, stack.emulator if stack else None, stack.bus if stack else None,
+                self.values["drive_node_id"])
+            response.success = True
+            self.get_logger().warn(f"fault injected: {response.message}")
+            self._event(f"driver: fault injected: {response.message}")
+        except fault_injection.InjectionError as error:
+            response.success, response.message = False, str(error)
         return response
 
     def _on_halt(self, request, response):
