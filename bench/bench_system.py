@@ -428,8 +428,7 @@ def measure(session, args) -> dict | None:
             return None
         elapsed = time.monotonic() - wall0
         session_state = session.latest.get("session")
-        state = next((k[6:] for k, v in vars(SessionStatus).items() if k.startswith("STATE_") and
-                      session_state is not None and v == session_state.state), "?")
+        state = session_state.state_name if session_state is not None else "?"
         safety = session.latest.get("safety")
         print(f"  {elapsed:5.1f} s  session {state}, safety {'?' if safety is None else ('OK', 'WARN', 'STOP')[safety.level]}",
               flush=True)
