@@ -45,7 +45,7 @@ ROOT = pathlib.Path(__file__).resolve().parents[1]
 ENV_MARKER = "SWINGBOARD_BENCH_SYSTEM_ENV"
 DOMAIN_IDS = range(230, 233)
 LOCK_DIR = pathlib.Path(os.environ.get("TMPDIR", "/tmp")) / "swingboard-ros-domains"
-MATCH_WINDOW = 0.2          # s, how far back a torque command's inputs / forward its application are sought
+MATCH_WINDOW = 0.5          # s, how far back a torque command's inputs / forward its application are sought
 SESSION_SETTINGS = ["trajectory_generator:board_speed_deg_s:=10.0", "trajectory_generator:hold_flexion:=0.5",
                     "trajectory_generator:hold_extension:=0.5"]
 
@@ -204,21 +204,35 @@ def match_controller_inputs(controller: dict, board: dict, setpoint: dict, windo
     TorqueCommand with the same stamp. The pair (board state, setpoint), each stamped within
     ``window_ns`` before the ControllerState, whose float64 difference equals that error exactly
     identifies both; a side that several candidates fit (a board at rest, a setpoint in a hold)
-    stays unmatched rather than guessed.
+    stays unmatched rather than guessed. Setpoints are searched by value (sorted), so a wide window
+    stays cheap.
     """
     count = len(controller["stamp"])
     board_match, setpoint_match = np.full(count, -1), np.full(count, -1)
     for i, (stamp, error) in enumerate(zip(controller["stamp"], controller["board_angle_error"])):
         b0, b1 = np.searchsorted(board["stamp"], [stamp - window_ns, stamp], side="right")
         s0, s1 = np.searchsorted(setpoint["stamp"], [stamp - window_ns, stamp], side="right")
-        hits = np.argwhere(setpoint["board_angle"][s0:s1][None, :] - board["board_angle"][b0:b1][:, None] == error)
-        if len(hits) == 0:
+        if b1 <= b0 or s1 <= s0:
             continue
-        boards, setpoints = np.unique(hits[:, 0]), np.unique(hits[:, 1])
-        if len(boards) == 1:
-            board_match[i] = b0 + boards[0]
-        if len(setpoints) == 1:
-            setpoint_match[i] = s0 + setpoints[0]
+        boards = board["board_angle"][b0:b1]
+        order = np.argsort(setpoint["board_angle"][s0:s1], kind="stable")
+        values = setpoint["board_angle"][s0:s1][order]
+        position = np.searchsorted(values, boards + error)
+        hit_boards, hit_positions = [], []
+        for offset in (-1, 0, 1):            # s - b == error exactly; s is within an ulp of error + b
+            candidate = np.clip(position + offset, 0, len(values) - 1)
+            hit = values[candidate] - boards == error
+            hit_boards.append(np.flatnonzero(hit))
+            hit_positions.append(candidate[hit])
+        hit_boards, hit_positions = np.unique(np.concatenate(hit_boards)), np.concatenate(hit_positions)
+        if len(hit_boards) == 1:
+            board_match[i] = b0 + hit_boards[0]
+        hit_values = np.unique(values[hit_positions])
+        if len(hit_values) == 1:
+            lo, hi = np.searchsorted(values, [hit_values[0], hit_values[0]], side="left")[0], \
+                np.searchsorted(values, hit_values[0], side="right")
+            if hi - lo == 1:
+                setpoint_match[i] = s0 + order[lo]
     return Matches(board_match, setpoint_match)
 
 
