@@ -19,8 +19,13 @@ driver:
     stale_fault_cycles: 250    # cycles (bed: 20)
     rpdo_deadline: 0.3         # s, the emulated drive's RPDO deadline (bed: 0.02)
     heartbeat_timeout_factor: 8.0   # x 50 ms (bed: 3)
+    realtime_priority: 0       # normal scheduling (bed: SCHED_FIFO 40): on 2 shared cores a
+                               # real-time driver thread starves the controller and generator
 safety_monitor:
   ros__parameters:
     board_state_timeout: 0.2   # s, the shipped hard ceiling (bed: 0.1)
     setpoint_timeout: 0.4      # s (bed: 0.2)
     torque_command_timeout: 0.2   # s, the shipped hard ceiling (bed: 0.1)
+    board_acceleration_persistence: 0.1   # s, the shipped hard ceiling (bed: 0.02): the E
+                               # acceleration comes from a differentiated velocity, whose spikes
+                               # after a scheduling stall are not motion

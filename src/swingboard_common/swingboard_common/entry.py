@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import pathlib
 import sys
+import time
 import traceback
 from typing import Callable
 
@@ -52,7 +53,7 @@ def run_node(make_node: Callable[[], "rclpy.node.Node"], args=None, threads: int
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except Exception:
-        if rclpy.ok():  # a real failure, not the shutdown race
+        if not _shutting_down():  # a real failure, not the shutdown race
             traceback.print_exc()
             code = 1
     finally:
@@ -61,6 +62,20 @@ def run_node(make_node: Callable[[], "rclpy.node.Node"], args=None, threads: int
         if rclpy.ok():
             rclpy.shutdown()
     return code
+
+
+def _shutting_down(grace_sec: float = 0.5) -> bool:
+    """True if the context is (or within ``grace_sec`` becomes) shut down by a signal.
+
+    After SIGINT the executor can fail (a handle already invalid) a moment before ``rclpy.ok()``
+    turns false; waiting briefly tells that race from a real crash.
+    """
+    deadline = time.monotonic() + grace_sec
+    while rclpy.ok():
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.01)
+    return True
 
 
 def _program_name() -> str:

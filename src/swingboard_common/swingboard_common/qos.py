@@ -9,6 +9,11 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 CONTROL = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
                      reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+# What a control loop subscribes with: only the newest message matters to it. After a stall it
+# acts on the present state instead of working through a backlog of old ones (measured with a
+# 100-deep queue: board state -> torque command p50 90 ms instead of 10 ms on a starved host).
+CONTROL_LATEST = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                            reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 STATUS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                     reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 # Latched-style status (last value delivered to late joiners), e.g. session status, load estimate.

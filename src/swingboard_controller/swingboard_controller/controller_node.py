@@ -157,8 +157,8 @@ class ControllerNode(Node):
         self._estimate_pub = self.create_publisher(LoadEstimate, names.LOAD_ESTIMATE, qos.LATCHED)
         self._events_pub = self.create_publisher(String, names.EVENTS, qos.STATUS)
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, names.DIAGNOSTICS, qos.STATUS)
-        self.create_subscription(BoardState, names.BOARD_STATE, self._on_board_state, qos.CONTROL)
-        self.create_subscription(TherapySetpoint, names.SETPOINT, self._on_setpoint, qos.CONTROL)
+        self.create_subscription(BoardState, names.BOARD_STATE, self._on_board_state, qos.CONTROL_LATEST)
+        self.create_subscription(TherapySetpoint, names.SETPOINT, self._on_setpoint, qos.CONTROL_LATEST)
         self.create_subscription(SafetyStatus, names.SAFETY_STATUS, self._on_safety, qos.STATUS)
         self._reversal_client = self.create_client(Command, names.LOAD_REVERSAL)
         self.create_timer(self._values["watchdog_period"], self._watchdog)
@@ -332,6 +332,7 @@ class ControllerNode(Node):
         command.feedforward_torque = output.feedforward_torque
         command.feedback_torque = output.feedback_torque
         command.saturated = output.saturated
+        command.torque_off = not output.torque_given
         command.source = (f"controller/{mode}" if self._drive_applying else "controller/standby") \
             if output.torque_given else "controller/zero_torque"
         self._torque_pub.publish(command)

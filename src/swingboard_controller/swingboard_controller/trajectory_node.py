@@ -84,7 +84,7 @@ class TrajectoryGeneratorNode(Node):
         self._status_publisher = self.create_publisher(SessionStatus, names.SESSION_STATUS, qos.LATCHED)
         self._events_publisher = self.create_publisher(String, names.EVENTS, qos.STATUS)
         self._diagnostics_publisher = self.create_publisher(DiagnosticArray, names.DIAGNOSTICS, 10)
-        self.create_subscription(BoardState, names.BOARD_STATE, self._on_board_state, qos.CONTROL)
+        self.create_subscription(BoardState, names.BOARD_STATE, self._on_board_state, qos.CONTROL_LATEST)
         self.create_subscription(SafetyStatus, names.SAFETY_STATUS, self._on_safety_status, qos.STATUS)
         for service, command in ((names.SESSION_START, self.session.start),
                                  (names.SESSION_PAUSE, self.session.pause),

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from .master import INHIBIT_COMMAND_STALE, INHIBIT_SAFETY_NOT_OK, CycleInput
+from .master import INHIBIT_COMMAND_STALE, INHIBIT_SAFETY_NOT_OK, INHIBIT_TORQUE_OFF, CycleInput
 
 LEVEL_OK, LEVEL_WARN, LEVEL_STOP = 0, 1, 2
 STOP_CATEGORY_1 = 1
@@ -26,13 +26,13 @@ class GateSettings:
 class CommandGate:
     def __init__(self, settings: GateSettings):
         self.settings = settings
-        self._command = None          # (torque, received_monotonic, stamp_wall)
+        self._command = None          # (torque, torque_off, received_monotonic, stamp_wall)
         self._safety = None           # (level, stop_category, received, stamp, sequence_changed_at)
         self._setpoint = None         # (crank_angle, received, stamp)
         self._last_sequence = None
 
-    def update_command(self, torque: float, received: float, stamp: float):
-        self._command = (torque, received, stamp)
+    def update_command(self, torque: float, received: float, stamp: float, torque_off: bool = False):
+        self._command = (torque, torque_off, received, stamp)
 
     def update_setpoint(self, crank_angle: float, received: float, stamp: float):
         self._setpoint = (crank_angle, received, stamp)
@@ -60,10 +60,12 @@ class CommandGate:
             inhibit |= INHIBIT_SAFETY_NOT_OK
         command = self._command
         torque = 0.0
-        if command is not None and _fresh(command[1], command[2], now, wall_now, s.command_timeout):
-            torque = command[0]
-        else:
+        if command is None or not _fresh(command[2], command[3], now, wall_now, s.command_timeout):
             inhibit |= INHIBIT_COMMAND_STALE
+        elif command[1]:
+            inhibit |= INHIBIT_TORQUE_OFF
+        else:
+            torque = command[0]
         setpoint = self._setpoint
         setpoint_angle = setpoint[0] if setpoint is not None and _fresh(setpoint[1], setpoint[2], now, wall_now,
                                                                         s.setpoint_timeout) else None

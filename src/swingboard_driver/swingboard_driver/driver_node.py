@@ -108,9 +108,9 @@ class DriverNode(LifecycleNode):
         self._joint_publisher = self.create_publisher(JointState, names.JOINT_STATES, qos.CONTROL)
         self._diagnostics_publisher = self.create_publisher(DiagnosticArray, names.DIAGNOSTICS, 10)
         self._events_publisher = self.create_publisher(String, names.EVENTS, qos.STATUS)
-        self.create_subscription(TorqueCommand, names.TORQUE_COMMAND, self._on_torque_command, qos.CONTROL)
+        self.create_subscription(TorqueCommand, names.TORQUE_COMMAND, self._on_torque_command, qos.CONTROL_LATEST)
         self.create_subscription(SafetyStatus, names.SAFETY_STATUS, self._on_safety_status, qos.STATUS)
-        self.create_subscription(TherapySetpoint, names.SETPOINT, self._on_setpoint, qos.CONTROL)
+        self.create_subscription(TherapySetpoint, names.SETPOINT, self._on_setpoint, qos.CONTROL_LATEST)
         self.create_service(Trigger, names.DRIVER_INIT, self._on_init)
         self.create_service(Trigger, names.DRIVER_ENABLE, self._on_enable)
         self.create_service(Trigger, names.DRIVER_HALT, self._on_halt)
@@ -296,7 +296,7 @@ class DriverNode(LifecycleNode):
     # -- subscriptions (executor thread): latest values only --------------------------------------
     def _on_torque_command(self, msg: TorqueCommand):
         if self._gate is not None and math.isfinite(msg.torque):
-            self._gate.update_command(msg.torque, time.monotonic(), _seconds(msg.header.stamp))
+            self._gate.update_command(msg.torque, time.monotonic(), _seconds(msg.header.stamp), msg.torque_off)
 
     def _on_safety_status(self, msg: SafetyStatus):
         if self._gate is not None:

@@ -25,6 +25,7 @@ from .units import DriveScaling, PositionUnwrapper
 INHIBIT_COMMAND_STALE = 1
 INHIBIT_SAFETY_NOT_OK = 2
 INHIBIT_NOT_ENABLED = 4
+INHIBIT_TORQUE_OFF = 8
 
 POWERED = (DriveState.OPERATION_ENABLED, DriveState.QUICK_STOP_ACTIVE)
 # A cycle later than this many periods means this master itself was not scheduled (host stall).
@@ -351,6 +352,10 @@ class DriveMaster:
             return Target.QUICK_STOP if powered else Target.SWITCHED_ON
         if inputs.stop_category is not None or inputs.inhibit_flags & INHIBIT_SAFETY_NOT_OK:
             return Target.SWITCHED_ON                      # power stage off, brake holds
+        if inputs.inhibit_flags & (INHIBIT_COMMAND_STALE | INHIBIT_TORQUE_OFF):
+            # No torque to give: an enabled power stage would let gravity drop the board, so the
+            # brake holds until a fresh command (the controller's holding torque at least) arrives.
+            return Target.SWITCHED_ON
         if self._mode_display != MODE_CYCLIC_SYNCHRONOUS_TORQUE:
             self._waiting_for_mode = True                  # never enable before the mode is CST
             return Target.SWITCHED_ON

@@ -11,6 +11,7 @@ from swingboard_driver.cia402 import DriveState, statusword_for
 from swingboard_driver.command_gate import CommandGate, GateSettings
 from swingboard_driver.faults import Fault
 from swingboard_driver.master import (INHIBIT_COMMAND_STALE, INHIBIT_NOT_ENABLED, INHIBIT_SAFETY_NOT_OK,
+                                      INHIBIT_TORQUE_OFF,
                                       CycleInput, DriveMaster, Supervision)
 from swingboard_driver.units import DriveScaling
 
@@ -91,6 +92,14 @@ def test_torque_only_when_allowed_and_enabled_and_clamped():
     assert link.sent[-1] == (0x0F, 0)                          # enable operation, zero torque until confirmed
 
 
+@pytest.mark.parametrize("inhibit", [INHIBIT_COMMAND_STALE, INHIBIT_TORQUE_OFF])
+def test_no_command_to_apply_keeps_the_power_stage_off_so_the_brake_holds(inhibit):
+    link, master = make()
+    run(master, 2)
+    run(master, 1, replace(GO, torque_allowed=False, inhibit_flags=inhibit))
+    assert link.sent[-1] == (0x07, 0)                          # switched on, not enabled: brake on
+
+
 def test_safety_stop_categories_select_the_controlword():
     link, master = make()
     run(master, 2)
@@ -155,6 +164,12 @@ class TestCommandGate:
     def test_stale_command(self):
         result = self.gate().evaluate(10.05, 1000.05)
         assert not result.torque_allowed and result.inhibit_flags == INHIBIT_COMMAND_STALE
+
+    def test_torque_off_command_gives_no_torque(self):
+        gate = self.gate()
+        gate.update_command(3.0, received=10.0, stamp=1000.0, torque_off=True)
+        result = gate.evaluate(10.01, 1000.01)
+        assert not result.torque_allowed and result.torque == 0.0 and result.inhibit_flags == INHIBIT_TORQUE_OFF
 
     def test_dead_safety_monitor_is_a_category_0_stop(self):
         gate = self.gate()

@@ -16,5 +16,5 @@ def test_fault_bits_match_board_state():
 def test_drive_states_and_inhibit_flags_match_board_state():
     for state in DriveState:
         assert getattr(BoardState, f"DRIVE_{state.name}") == state.value
-    for name in ("COMMAND_STALE", "SAFETY_NOT_OK", "NOT_ENABLED"):
+    for name in ("COMMAND_STALE", "SAFETY_NOT_OK", "NOT_ENABLED", "TORQUE_OFF"):
         assert getattr(BoardState, f"INHIBIT_{name}") == getattr(master, f"INHIBIT_{name}")

@@ -43,10 +43,12 @@ uint32 FAULT_DRIVE_FAULT = 1024
 uint32 fault_flags
 uint16 last_emcy_code              # CiA 301 EMCY error code of the last EMCY, 0 if none
 
-# Why torque is withheld right now (not latched): stale command, no fresh OK safety status.
+# Why torque is withheld right now (not latched): stale command, no fresh OK safety status,
+# drive not enabled, controller's torque off.
 uint32 INHIBIT_COMMAND_STALE = 1
 uint32 INHIBIT_SAFETY_NOT_OK = 2
 uint32 INHIBIT_NOT_ENABLED = 4
+uint32 INHIBIT_TORQUE_OFF = 8     # the controller gives no torque: power stage off, brake on
 uint32 inhibit_flags
 
 bool simulated                     # true when the data come from a simulated drive or plant
