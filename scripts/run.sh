@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The README's main command: sets up what is missing, then runs a therapy session on the
-# simulated bed (default: head profile, 2 cycles, emulated CiA 402 drive over a virtual CAN bus),
-# recorded to runs/<session-id>/ with a report. Options go to swingboard-session:
+# simulated bed (default: head profile, 2 cycles, the plant backend; --backend sim_can puts the
+# CiA 402 master and an emulated drive on a virtual CAN bus in between), recorded to
+# runs/<session-id>/ with a report. Options go to swingboard-session:
 #   --profile head|arm  --cycles N  --backend sim_can|plant|socketcan  --hardware
 #   --params-file YAML  --set NODE:NAME:=VALUE  --no-report          (see --help)
 set -euo pipefail

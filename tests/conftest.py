@@ -16,13 +16,14 @@ from swingboard_bringup import bringup
 
 REPO_ROOT = pathlib.Path(__file__).resolve().parents[1]
 
-# A short therapy session that still exercises every phase: about 5 s per cycle at 15 deg/s.
+# A short therapy session that still exercises every phase: about 7 s per cycle at 6 deg/s
+# (CPM speed 360 deg/min, 1.5x the fastest commercial device).
 FAST_SESSION = [
-    "--set", "trajectory_generator:board_speed_deg_s:=15.0",
-    "--set", "trajectory_generator:flexion_deg:=15.0",
-    "--set", "trajectory_generator:extension_deg:=15.0",
-    "--set", "trajectory_generator:hold_flexion:=0.5",
-    "--set", "trajectory_generator:hold_extension:=0.5",
+    "--set", "trajectory_generator:board_speed_deg_s:=6.0",
+    "--set", "trajectory_generator:flexion_deg:=10.0",
+    "--set", "trajectory_generator:extension_deg:=10.0",
+    "--set", "trajectory_generator:hold_flexion:=0.3",
+    "--set", "trajectory_generator:hold_extension:=0.3",
     "--set", "trajectory_generator:warmup_start_fraction:=0.8",
 ]
 

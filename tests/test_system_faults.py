@@ -147,7 +147,7 @@ def test_nan_setpoints_stop_the_bed(bed, read_bag):
     ("drop tpdo", BoardState.FAULT_STALE_FEEDBACK),
 ])
 def test_can_faults_end_in_zero_torque_and_are_latched_and_reported(bed, read_bag, command, fault):
-    session = bed("--cycles", "3", "--set", "driver:fault_injection:=true")
+    session = bed("--cycles", "3", "--backend", "sim_can", "--set", "driver:fault_injection:=true")
     _run_until_moving(session)
     t_fault = time.time()
     response = session.client.call(Command, f"/{names.DRIVER}/inject_fault", Command.Request(reason=command))

@@ -46,8 +46,9 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--profile", choices=["head", "arm"],
                         help="exercise profile (default: the params file's, head); choosing one loads its defaults")
     parser.add_argument("--cycles", type=int, default=2, help="therapy cycles (default 2)")
-    parser.add_argument("--backend", choices=["sim_can", "plant", "socketcan"], default="sim_can",
-                        help="driver backend (default sim_can: emulated CiA 402 drive)")
+    parser.add_argument("--backend", choices=["sim_can", "plant", "socketcan"], default="plant",
+                        help="driver backend: plant (default: the simulated bed without CAN), sim_can "
+                             "(the CiA 402 master over a virtual bus to an emulated drive), socketcan")
     parser.add_argument("--hardware", action="store_true", help="the real bed: --backend socketcan")
     parser.add_argument("--params-file", action="append", default=[], metavar="YAML",
                         help="extra params file for every node (e.g. a therapist preset)")

@@ -63,7 +63,8 @@ SPECS = [
     ParameterSpec("over_speed", 2.5, "rad/s at the crank, velocity fault limit", 0.05, 50.0),
     ParameterSpec("following_window", 0.2, "rad, crank angle tracking window around /swingboard/setpoint", 0.001, 6.3),
     ParameterSpec("following_time", 0.1, "s, time outside the window before the fault", 0.0, 10.0),
-    ParameterSpec("stale_hold_cycles", 2, "cycles the last feedback/command is held without TPDOs", 0, 10),
+    ParameterSpec("stale_hold_cycles", 2, "cycles the last feedback/command is held without TPDOs "
+                  "(the bed: 2; the simulated bed on a shared host holds longer, config/sim_timing.yaml)", 0, 500),
     ParameterSpec("stale_fault_cycles", 20, "cycles without TPDOs before the stale-feedback fault", 1, 1000),
     ParameterSpec("enable_timeout", 1.0, "s, bound of the walk to Operation enabled", 0.05, 30.0),
     ParameterSpec("quick_stop_deceleration", 4.0, "rad/s^2 at the crank, quick stop ramp (0x6085)", 0.1, 1000.0),
