@@ -159,6 +159,8 @@ def test_can_faults_end_in_zero_torque_and_are_latched_and_reported(bed, read_ba
     after = [m for _, m in bag[names.BOARD_STATE] if m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 > t_fault]
     latched = [m for m in after if m.fault_flags & fault]
     assert latched and all(m.fault_flags & fault for m in after[after.index(latched[0]):])
+    # The monitor turns the driver's fault into a Category 0 stop, on /diagnostics too.
     stops = _stops_after(bag, t_fault)
-    assert stops and stops[0].stop_category == SafetyStatus.STOP_CATEGORY_0
+    assert any(s.stop_category == SafetyStatus.STOP_CATEGORY_0 and
+               any(f.name == "driver_fault_flags" for f in s.active_faults) for s in stops)
     assert _diagnostics_mention(bag, "driver")

@@ -34,7 +34,7 @@ def test_speed_change_applies_smoothly_and_an_invalid_range_changes_nothing(bed,
 
     refused = _set(session, "flexion_deg", 60.0)      # beyond the mechanism's reach (+-25.9 deg)
     assert not refused.successful and "flexion" in refused.reason
-    accepted = _set(session, "board_speed_deg_s", 9.0)
+    accepted = _set(session, "board_speed_deg_s", 8.0)
     assert accepted.successful, accepted.reason
     t_change = time.time()
 
@@ -48,11 +48,12 @@ def test_speed_change_applies_smoothly_and_an_invalid_range_changes_nothing(bed,
     assert max(math.degrees(m.board_angle) for _, m in setpoints) < 10.5
     # Faster from the next cycle on: peak board speed of cycle 3 above cycle 1's.
     peak = {cycle: max(abs(m.board_velocity) for _, m in setpoints if m.cycle_index == cycle) for cycle in (1, 3)}
-    assert peak[3] > 1.2 * peak[1], peak
-    # Smooth: consecutive references never jump (C2 profile sampled at about 1 kHz).
-    steps = [abs(b.board_angle - a.board_angle) / max(tb - ta, 1e-4)
+    assert peak[3] > 1.2 * peak[1], peak       # 8 vs 6 deg/s
+    # Smooth: between consecutive references the angle moves no more than their speed allows
+    # (however long the gap between two ticks was): no jump at the change.
+    jumps = [abs(b.board_angle - a.board_angle) - 1.5 * max(abs(a.board_velocity), abs(b.board_velocity)) * (tb - ta)
              for (ta, a), (tb, b) in zip(setpoints, setpoints[1:]) if tb > t_change]
-    assert max(steps) < math.radians(40.0)    # rad/s: well above the 9 deg/s x 1.875 peak, far below a step
+    assert max(jumps) < math.radians(0.05), math.degrees(max(jumps))
     # The parameter event of the accepted change is in the bag.
     changed = [p.name for _, e in bag.get(names.PARAMETER_EVENTS, []) if e.node.endswith(names.TRAJECTORY_GENERATOR)
                for p in e.changed_parameters]
