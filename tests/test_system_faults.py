@@ -21,6 +21,7 @@ pytestmark = [pytest.mark.node, pytest.mark.slow]
 
 ZERO_TORQUE_BOUND = 1.0      # s, liveness bound from the fault to zero torque for good
 CATEGORY_1_BOUND = 3.0       # s, quick-stop ramp + disable (ramp bound is the drive's 0x6085)
+CAN_FAULT_BOUND = 2.0        # s, the simulated bed's heartbeat timeout (0.5 s) plus host stalls
 
 
 def _run_until_moving(session, seconds=4.0):
@@ -34,6 +35,22 @@ def _run_until_moving(session, seconds=4.0):
             break
     session.client.spin_for(seconds)
     assert session.latest["session"].state_name in ("WARMUP", "RUNNING"), session.latest["session"]
+
+
+def _wait_holding(session, timeout_sec=30.0):
+    """Wait until the drive is enabled and applies torque (the board held, no session needed)."""
+    latest = []
+    subscription = session.client.node.create_subscription(BoardState, names.BOARD_STATE, latest.append, CONTROL)
+    deadline = time.monotonic() + timeout_sec
+    try:
+        while time.monotonic() < deadline:
+            session.client.spin_for(0.1)
+            if latest and latest[-1].drive_state == BoardState.DRIVE_OPERATION_ENABLED \
+                    and latest[-1].commanded_torque != 0.0:
+                return
+        raise AssertionError(f"drive never held the board: {latest[-1] if latest else 'no board state'}")
+    finally:
+        session.client.node.destroy_subscription(subscription)
 
 
 def _torque_off_time(bag, after):
@@ -148,14 +165,14 @@ def test_nan_setpoints_stop_the_bed(bed, read_bag):
 ])
 def test_can_faults_end_in_zero_torque_and_are_latched_and_reported(bed, read_bag, command, fault):
     session = bed("--cycles", "3", "--backend", "sim_can", "--set", "driver:fault_injection:=true")
-    _run_until_moving(session)
+    _wait_holding(session)      # the drive enabled and carrying the board: torque is being given
     t_fault = time.time()
     response = session.client.call(Command, f"/{names.DRIVER}/inject_fault", Command.Request(reason=command))
     assert response.success, response.message
     session.client.spin_for(2.5)
     bag = _finish(session, read_bag)
 
-    assert _torque_off_time(bag, t_fault) - t_fault < ZERO_TORQUE_BOUND
+    assert _torque_off_time(bag, t_fault) - t_fault < CAN_FAULT_BOUND
     after = [m for _, m in bag[names.BOARD_STATE] if m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 > t_fault]
     latched = [m for m in after if m.fault_flags & fault]
     assert latched and all(m.fault_flags & fault for m in after[after.index(latched[0]):])

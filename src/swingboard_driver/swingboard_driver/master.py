@@ -28,10 +28,11 @@ INHIBIT_NOT_ENABLED = 4
 INHIBIT_TORQUE_OFF = 8
 
 POWERED = (DriveState.OPERATION_ENABLED, DriveState.QUICK_STOP_ACTIVE)
-# A cycle later than this many periods means this master itself was not scheduled (host stall).
+# A cycle later than this many periods (0.1 s at 1 kHz) means this master itself was not scheduled
+# (host stall; shorter stalls are common on a shared host and must not hide a lost heartbeat).
 # The drive's heartbeat is judged only over time the master was running to watch it; a stall long
 # enough to matter trips the drive's own RPDO deadline, which the master latches from its EMCY.
-STALL_CYCLES = 10
+STALL_CYCLES = 100
 
 
 @dataclass(frozen=True)
