@@ -11,7 +11,6 @@ Isolation rules, enforced here so no test has to remember them:
 from __future__ import annotations
 
 import contextlib
-import fcntl
 import os
 import pathlib
 import signal
@@ -35,35 +34,14 @@ os.environ.setdefault("SWINGBOARD_ROOT", str(REPO_ROOT))
 
 # Domain ids tests may take; the run.sh default (42) is outside this range.
 _DOMAIN_RANGE = range(100, 230)
-_LOCK_DIR = pathlib.Path(os.environ.get("TMPDIR", "/tmp")) / "swingboard-ros-domains"
-
-
-@contextlib.contextmanager
-def reserve_domain_id():
-    """Reserve a ROS domain id no other swingboard test process holds; yields the id."""
-    _LOCK_DIR.mkdir(parents=True, exist_ok=True)
-    start = os.getpid() % len(_DOMAIN_RANGE)
-    for offset in range(len(_DOMAIN_RANGE)):
-        domain_id = _DOMAIN_RANGE[(start + offset) % len(_DOMAIN_RANGE)]
-        handle = open(_LOCK_DIR / f"{domain_id}.lock", "w")
-        try:
-            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            handle.close()
-            continue
-        try:
-            yield domain_id
-        finally:
-            fcntl.flock(handle, fcntl.LOCK_UN)
-            handle.close()
-        return
-    raise RuntimeError("no free ROS domain id in %s" % _DOMAIN_RANGE)
 
 
 @pytest.fixture
 def ros_domain_id():
     """A ROS domain id reserved for this test only."""
-    with reserve_domain_id() as domain_id:
+    from swingboard_common.domains import reserve_domain_id
+
+    with reserve_domain_id(_DOMAIN_RANGE, start=os.getpid()) as domain_id:
         yield domain_id
 
 

@@ -28,7 +28,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import fcntl
 import os
 import pathlib
 import shutil
@@ -44,7 +43,6 @@ import numpy as np
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 ENV_MARKER = "SWINGBOARD_BENCH_SYSTEM_ENV"
 DOMAIN_IDS = range(230, 233)
-LOCK_DIR = pathlib.Path(os.environ.get("TMPDIR", "/tmp")) / "swingboard-ros-domains"
 MATCH_WINDOW = 0.5          # s, how far back a torque command's inputs / forward its application are sought
 SESSION_SETTINGS = ["trajectory_generator:board_speed_deg_s:=10.0", "trajectory_generator:hold_flexion:=0.5",
                     "trajectory_generator:hold_extension:=0.5"]
@@ -54,8 +52,9 @@ def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--duration", type=float, default=30.0, help="measurement window, s (default 30)")
     parser.add_argument("--settle", type=float, default=4.0, help="s after the session start before measuring")
-    parser.add_argument("--backend", choices=["sim_can", "plant"], default="sim_can",
-                        help="driver backend (default sim_can: the emulated CiA 402 drive on a virtual CAN bus)")
+    parser.add_argument("--backend", choices=["sim_can", "plant"], default="plant",
+                        help="driver backend (default plant, as run.sh; sim_can: the emulated CiA 402 drive "
+                             "on a virtual CAN bus)")
     parser.add_argument("--set", action="append", default=[], metavar="NODE:NAME:=VALUE",
                         help="extra parameter override (after the bench's session settings)")
     parser.add_argument("--keep-run", action="store_true", help="keep the run directory (bag, logs)")
@@ -70,25 +69,6 @@ def _reexec_under_env_sh(argv: list[str]) -> None:
     command = f'source "{ROOT}/scripts/env.sh" && exec "{sys.executable}" "$@"'
     env = dict(os.environ, **{ENV_MARKER: "1"})
     os.execvpe("bash", ["bash", "-c", command, "bench_system", str(pathlib.Path(__file__).resolve()), *argv], env)
-
-
-@contextlib.contextmanager
-def reserve_domain_id():
-    """A ROS domain id in 230-232 no other swingboard process holds (same lock files as conftest.py)."""
-    LOCK_DIR.mkdir(parents=True, exist_ok=True)
-    for domain_id in DOMAIN_IDS:
-        handle = open(LOCK_DIR / f"{domain_id}.lock", "w")
-        try:
-            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            handle.close()
-            continue
-        try:
-            yield domain_id
-        finally:
-            handle.close()
-        return
-    raise RuntimeError(f"every ROS domain id in {DOMAIN_IDS.start}-{DOMAIN_IDS.stop - 1} is taken")
 
 
 # --- the baseline process ------------------------------------------------------------------------
@@ -589,7 +569,9 @@ def main(argv=None) -> int:
         return sleep_loop(args.sleep_loop, args.priority)
     if os.environ.get(ENV_MARKER) != "1":
         _reexec_under_env_sh(argv)
-    with reserve_domain_id() as domain_id:
+    from swingboard_common.domains import reserve_domain_id
+
+    with reserve_domain_id(DOMAIN_IDS) as domain_id:
         os.environ["ROS_DOMAIN_ID"] = str(domain_id)       # before rclpy starts, for this process and the nodes
         return run(args, domain_id)
 

@@ -8,11 +8,8 @@ from __future__ import annotations
 
 import math
 import os
-import sys
 import time
 
-import rclpy
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
@@ -20,6 +17,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 from swingboard_common import names, qos
+from swingboard_common.entry import run_node
 from swingboard_common.parameters import ParameterSpec, declare_parameters, validate_choices
 from swingboard_msgs.msg import BoardState, SafetyStatus, TherapySetpoint, TorqueCommand
 from swingboard_msgs.srv import Command
@@ -492,30 +490,14 @@ def _seconds(stamp) -> float:
     return stamp.sec + stamp.nanosec * 1e-9
 
 
+def _make_driver() -> DriverNode:
+    node = DriverNode()
+    # The executor thread takes the GIL too: if the host preempted it while holding the GIL,
+    # the real-time cycle would wait behind it (priority inversion), so it runs real-time, lower.
+    make_current_thread_realtime(max(0, node.values["realtime_priority"] - 1))
+    return node
+
+
 def main(args=None):
-    """The ``driver`` executable: swingboard_common.entry.run_node, except that an error raised by
-    the executor after SIGINT/SIGTERM already shut the context down (an rclpy race: "failed to
-    initialize wait set") is the normal shutdown it is, not a start-up failure."""
-    rclpy.init(args=sys.argv if args is None else args)
-    node = None
-    code = 0
-    try:
-        node = DriverNode()
-        # The executor thread takes the GIL too: if the host preempted it while holding the GIL,
-        # the real-time cycle would wait behind it (priority inversion), so it runs real-time, lower.
-        make_current_thread_realtime(max(0, node.values["realtime_priority"] - 1))
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except Exception as error:
-        if rclpy.ok():                       # a real failure, not the shutdown race
-            print(f"{names.DRIVER}: error: {error}", file=sys.stderr)
-            code = 1
-    finally:
-        if node is not None:
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
-    return code
+    """The ``driver`` executable (swingboard_common.entry.run_node)."""
+    return run_node(_make_driver, args)
