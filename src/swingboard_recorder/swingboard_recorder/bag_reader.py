@@ -12,6 +12,8 @@ import pathlib
 import re
 import struct
 import zlib
+
+import zstandard
 from typing import Any, Iterator
 
 from mcap.exceptions import EndOfFile, McapError
@@ -21,8 +23,11 @@ from mcap_ros2.decoder import DecoderFactory
 
 from .rosbag2_format import METADATA_FILE, MetadataError, read_metadata_file
 
+# What damaged data raises while it is read: a corrupted chunk fails in zstd or lz4 (lz4.frame
+# raises a plain RuntimeError, so RuntimeError is caught around decompression but BagReadError,
+# also a RuntimeError, is always raised outside these try blocks).
 _READ_ERRORS = (McapError, EOFError, struct.error, ValueError, zlib.error, OSError, MemoryError,
-                UnicodeDecodeError, KeyError, IndexError)
+                UnicodeDecodeError, KeyError, IndexError, zstandard.ZstdError, RuntimeError)
 
 
 class BagReadError(RuntimeError):
