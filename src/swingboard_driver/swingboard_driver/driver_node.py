@@ -33,6 +33,9 @@ from .master import INHIBIT_SAFETY_NOT_OK, POWERED, DriveMaster, Supervision
 from .realtime import make_current_thread_realtime
 from .units import DriveScaling
 
+# python-can interfaces of wired CAN adapters (socketcand: SocketCAN over TCP, bind 127.0.0.1 in
+# tests). Interfaces that carry CAN frames over the LAN are not offered.
+CAN_INTERFACES = ("socketcan", "socketcand", "pcan", "kvaser", "ixxat", "vector", "slcan")
 SPECS = [
     ParameterSpec("backend", "sim_can", "socketcan (the bed), sim_can (emulated drive on a virtual CAN bus) "
                   "or plant (simulated plant, no CAN)", choices=BACKENDS),
@@ -41,7 +44,9 @@ SPECS = [
                   "CAN faults into the emulated drive from outside the process", read_only=True),
     ParameterSpec("allow_sim_fallback", False, "if the CAN interface cannot be opened: true = run on the "
                   "simulated plant (reported loudly), false = configure fails"),
-    ParameterSpec("can_interface", "socketcan", "python-can interface of the bed's bus"),
+    ParameterSpec("can_interface", "socketcan", "python-can interface of the bed's bus (wired CAN "
+                  "adapters only: an interface that carries CAN over the LAN is refused)",
+                  choices=CAN_INTERFACES),
     ParameterSpec("can_channel", "can0", "CAN channel of the bed's bus"),
     ParameterSpec("can_bitrate", 1_000_000, "bit/s (the cyclic exchange needs 1 Mbit/s)", 125_000, 1_000_000),
     ParameterSpec("eds_file", "", "drive EDS; empty = the installed swingboard_drive.eds"),
@@ -454,6 +459,8 @@ def diagnostics(node: DriverNode) -> list[DiagnosticStatus]:
 
 def check_values(v: dict) -> str | None:
     """Cross-parameter rules; the reason a set of values is refused, or None."""
+    if v["can_interface"] not in CAN_INTERFACES:
+        return f"can_interface {v['can_interface']!r} is not one of {', '.join(CAN_INTERFACES)}"
     if v["master_node_id"] == v["drive_node_id"]:
         return f"master_node_id and drive_node_id are both {v['drive_node_id']}: they must differ"
     if v["over_torque"] < v["max_torque"]:

@@ -37,7 +37,7 @@ def test_socketcan_unavailable_falls_back_to_the_plant_loudly(make_plant):
 
 def test_unknown_backend(make_plant):
     with pytest.raises(BackendError, match="not one of"):
-        open_stack(BackendOptions(backend="udp_multicast"), SETTINGS, SCALING, make_plant)
+        open_stack(BackendOptions(backend="serial"), SETTINGS, SCALING, make_plant)
 
 
 def test_no_drive_on_the_bus_fails_configure_after_the_bootup_wait(tmp_path):

@@ -207,8 +207,10 @@ def test_bad_parameters_are_rejected_with_the_reason(harness):
     driver = h.driver
     result = driver.set_parameters([Parameter("over_torque", value=10.0)])[0]
     assert not result.successful and "over_torque" in result.reason and "max_torque" in result.reason
-    result = driver.set_parameters([Parameter("backend", value="udp_multicast")])[0]
+    result = driver.set_parameters([Parameter("backend", value="serial")])[0]
     assert not result.successful and "sim_can" in result.reason
+    result = driver.set_parameters([Parameter("can_interface", value="serial")])[0]
+    assert not result.successful and "socketcan" in result.reason      # wired adapters only
     result = driver.set_parameters([Parameter("cycle_period", value=0.5)])[0]
     assert not result.successful                              # outside the descriptor's range
     result = driver.set_parameters([Parameter("master_node_id", value=2)])[0]
