@@ -66,7 +66,9 @@ def test_drive_loses_master_heartbeat(sim_bed):
     bed.enable()
     bed.stack.link.heartbeat_enabled = False
     assert_torque_off(bed, Fault.MASTER_HEARTBEAT_LOST)
-    assert bed.drive.state == DriveState.FAULT and bed.drive.error_code == 0x8130
+    # The drive passes through Fault reaction active on its own clock: wait for Fault.
+    assert wait_for(lambda: bed.drive.state == DriveState.FAULT, BOUND), bed.describe()
+    assert bed.drive.error_code == 0x8130
     assert bed.output.last_emcy_code == 0x8130 and bed.output.fault_flags & Fault.EMCY
     assert not bed.recover()[0]
     bed.stack.link.heartbeat_enabled = True
@@ -120,7 +122,7 @@ def test_persistent_drive_fault_refuses_reset(sim_bed):
     assert_torque_off(bed, Fault.EMCY)
     bed.recover()                                           # master causes gone, the drive's is not
     assert wait_for(lambda: bed.master.faults.flags & Fault.DRIVE_FAULT, BOUND)
-    assert bed.drive.state == DriveState.FAULT
+    assert wait_for(lambda: bed.drive.state == DriveState.FAULT, BOUND), bed.describe()
     bed.emulator.clear_fault_cause()
     assert_recovers(bed)
 
