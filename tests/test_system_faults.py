@@ -17,9 +17,7 @@ from swingboard_common.qos import CONTROL
 from swingboard_msgs.msg import BoardState, SafetyStatus, TherapySetpoint
 from swingboard_msgs.srv import Command
 
-# One rerun: a whole-bed session on this shared host can meet a scheduler stall longer than
-# the simulated bed's watchdogs (measured up to 0.4 s); a second failure is a real one.
-pytestmark = [pytest.mark.node, pytest.mark.slow, pytest.mark.flaky(reruns=1)]
+pytestmark = [pytest.mark.node, pytest.mark.slow]
 
 ZERO_TORQUE_BOUND = 1.0      # s, liveness bound from the fault to zero torque for good
 CATEGORY_1_BOUND = 3.0       # s, quick-stop ramp + disable (ramp bound is the drive's 0x6085)

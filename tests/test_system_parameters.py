@@ -7,9 +7,7 @@ from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 from swingboard_common import names
 
-# One rerun: a whole-bed session on this shared host can meet a scheduler stall longer than
-# the simulated bed's watchdogs (measured up to 0.4 s); a second failure is a real one.
-pytestmark = [pytest.mark.node, pytest.mark.slow, pytest.mark.flaky(reruns=1)]
+pytestmark = [pytest.mark.node, pytest.mark.slow]
 
 
 def _set(session, name, value):

@@ -5,9 +5,7 @@ import pytest
 from swingboard_common import names
 from swingboard_msgs.msg import SafetyStatus
 
-# One rerun: a whole-bed session on this shared host can meet a scheduler stall longer than
-# the simulated bed's watchdogs (measured up to 0.4 s); a second failure is a real one.
-pytestmark = [pytest.mark.node, pytest.mark.slow, pytest.mark.flaky(reruns=1)]
+pytestmark = [pytest.mark.node, pytest.mark.slow]
 
 
 def test_full_head_session_reaches_its_range_tracks_well_and_records_everything(bed, read_bag):
