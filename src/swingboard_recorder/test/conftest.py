@@ -108,3 +108,25 @@ def session_bag(tmp_path):
 def make_session_bag(tmp_path):
     """``make_session_bag(name, **options)``: :func:`write_session_bag` into ``tmp_path/name``."""
     return lambda name, **options: write_session_bag(tmp_path / name, **options)
+
+
+def _same_message(decoded, original, path="msg"):
+    """Every field of the mcap_ros2-decoded ``decoded`` equals the rclpy message ``original``."""
+    fields = getattr(original, "get_fields_and_field_types", None)
+    if fields is None:
+        if isinstance(original, (list, tuple)) or hasattr(original, "tolist"):
+            original = list(original)
+            assert len(list(decoded)) == len(original), path
+            for i, (d, o) in enumerate(zip(decoded, original)):
+                _same_message(d, o, f"{path}[{i}]")
+        else:
+            assert decoded == original, path
+        return
+    for name in fields():
+        _same_message(getattr(decoded, name), getattr(original, name), f"{path}.{name}")
+
+
+@pytest.fixture
+def assert_same_message():
+    """``assert_same_message(decoded, original, path)``: field-by-field equality, see _same_message."""
+    return _same_message

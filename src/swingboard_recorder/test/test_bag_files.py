@@ -12,22 +12,6 @@ from swingboard_recorder import definitions
 from swingboard_recorder.bag_writer import BagError, BagWriter
 
 
-def assert_same_message(decoded, original, path="msg"):
-    """Every field of the mcap_ros2-decoded ``decoded`` equals the rclpy message ``original``."""
-    fields = getattr(original, "get_fields_and_field_types", None)
-    if fields is None:
-        if isinstance(original, (list, tuple)) or hasattr(original, "tolist"):
-            original = list(original)
-            assert len(list(decoded)) == len(original), path
-            for i, (d, o) in enumerate(zip(decoded, original)):
-                assert_same_message(d, o, f"{path}[{i}]")
-        else:
-            assert decoded == original, path
-        return
-    for name in fields():
-        assert_same_message(getattr(decoded, name), getattr(original, name), f"{path}.{name}")
-
-
 def read_all(path: pathlib.Path):
     """All ``(topic, decoded message)`` of one complete .mcap, with the seeking reader."""
     with open(path, "rb") as stream:
@@ -57,7 +41,7 @@ def test_unknown_type_is_a_clear_error(tmp_path):
     writer.close()
 
 
-def test_every_message_reads_back_equal_field_by_field(session_bag):
+def test_every_message_reads_back_equal_field_by_field(session_bag, assert_same_message):
     directory = session_bag["directory"]
     files = sorted(directory.glob("*.mcap"))
     assert [f.name for f in files] == [f"{directory.name}_0.mcap"]

@@ -23,27 +23,12 @@ from swingboard_recorder.recorder_node import RecorderNode
 pytestmark = pytest.mark.node
 
 
-def assert_same_message(decoded, original, path="msg"):
-    fields = getattr(original, "get_fields_and_field_types", None)
-    if fields is None:
-        if isinstance(original, (list, tuple)) or hasattr(original, "tolist"):
-            original = list(original)
-            assert len(list(decoded)) == len(original), path
-            for i, (d, o) in enumerate(zip(decoded, original)):
-                assert_same_message(d, o, f"{path}[{i}]")
-        else:
-            assert decoded == original, path
-        return
-    for name in fields():
-        assert_same_message(getattr(decoded, name), getattr(original, name), f"{path}.{name}")
-
-
 def _wait_matched(executor, spin, publishers, timeout=15.0):
     assert spin(executor, lambda: all(p.get_subscription_count() >= 1 for p in publishers), timeout), \
         "recorder did not subscribe"
 
 
-def test_records_real_messages_field_by_field(ros_nodes, spin, tmp_path):
+def test_records_real_messages_field_by_field(ros_nodes, spin, tmp_path, assert_same_message):
     source = ros_nodes.node("controller")
     source.declare_parameter("feedback_gain", 12.5)
     board_pub = source.create_publisher(BoardState, "/swingboard/board_state", CONTROL)
