@@ -36,6 +36,81 @@ os.environ.setdefault("SWINGBOARD_ROOT", str(REPO_ROOT))
 _DOMAIN_RANGE = range(100, 230)
 
 
+def pytest_configure(config):
+    config.addinivalue_line("markers", "damaged_bags: the test damages bags on purpose; the bag check "
+                            "after each test (check_bags_after_test) leaves them alone")
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item, call):
+    outcome = yield
+    report = outcome.get_result()
+    setattr(item, f"_report_{report.when}", report)
+
+
+def bag_problems(directory: pathlib.Path) -> list[str]:
+    """What is wrong with one recorded bag directory; [] for a good one.
+
+    A good bag: the project's reader (:class:`swingboard_recorder.bag_reader.Bag`) reads every
+    file to its footer with no problem (messages in log-time order in each file, as
+    ``mcap doctor --strict-message-order`` wants), and both it and the independent ``rosbags``
+    reader count, per topic, what ``metadata.yaml`` says.
+    """
+    import collections
+
+    import yaml
+    from rosbags.rosbag2 import Reader
+    from swingboard_recorder.bag_reader import Bag
+
+    problems = []
+    info = yaml.safe_load((directory / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    expected = {t["topic_metadata"]["name"]: t["message_count"] for t in info["topics_with_message_count"]}
+    bag = Bag(directory)
+    counted = collections.Counter(message.topic for message in bag.messages())
+    problems += bag.problems
+    if {t: n for t, n in expected.items() if n} != dict(counted):
+        problems.append(f"swingboard reader counts {dict(counted)}, metadata.yaml {expected}")
+    if sum(expected.values()) != info["message_count"]:
+        problems.append(f"metadata.yaml: message_count {info['message_count']} is not the sum of the topics'")
+    try:
+        with Reader(directory) as reader:
+            listed = {c.topic: c.msgcount for c in reader.connections}
+            read = collections.Counter(c.topic for c, _, _ in reader.messages())
+            times = [t for _, t, _ in reader.messages()]
+    except Exception as error:  # what the independent reader refuses is the finding
+        return problems + [f"rosbags cannot read it: {type(error).__name__}: {error}"]
+    if listed != expected:
+        problems.append(f"rosbags lists {listed}, metadata.yaml {expected}")
+    if {t: n for t, n in expected.items() if n} != dict(read):
+        problems.append(f"rosbags reads {dict(read)}, metadata.yaml {expected}")
+    if times != sorted(times):
+        problems.append("rosbags reads the messages out of time order")
+    return problems
+
+
+@pytest.fixture(autouse=True)
+def check_bags_after_test(request):
+    """After a passed test that used ``tmp_path``: every bag directory in it is a good bag.
+
+    So every bag the test suite records or writes passes the ordering and reader checks of
+    :func:`bag_problems`; a test that damages bags on purpose is marked ``damaged_bags``.
+    """
+    if "tmp_path" not in request.fixturenames or request.node.get_closest_marker("damaged_bags"):
+        yield
+        return
+    root = request.getfixturevalue("tmp_path")   # set up before (so torn down after) this fixture
+    yield
+    report = getattr(request.node, "_report_call", None)
+    if report is None or not report.passed:
+        return
+    found = {}
+    for metadata in sorted(root.rglob("metadata.yaml")):
+        problems = bag_problems(metadata.parent)
+        if problems:
+            found[str(metadata.parent.relative_to(root))] = problems
+    assert not found, f"bags with problems: {found}"
+
+
 @pytest.fixture
 def ros_domain_id():
     """A ROS domain id reserved for this test only."""

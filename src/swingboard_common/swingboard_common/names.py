@@ -28,6 +28,26 @@ DIAGNOSTICS = "/diagnostics"                        # diagnostic_msgs/Diagnostic
 PARAMETER_EVENTS = "/parameter_events"              # rcl_interfaces/ParameterEvent (every node)
 ROSOUT = "/rosout"                                  # rcl_interfaces/Log (every node)
 
+# The type of every topic of the bed (what the recorder subscribes at start, before any publisher
+# exists, so a short-lived publisher's first message is recorded too).
+TOPIC_TYPES = {
+    SETPOINT: "swingboard_msgs/msg/TherapySetpoint",
+    TORQUE_COMMAND: "swingboard_msgs/msg/TorqueCommand",
+    BOARD_STATE: "swingboard_msgs/msg/BoardState",
+    JOINT_STATES: "sensor_msgs/msg/JointState",
+    CONTROLLER_STATE: "swingboard_msgs/msg/ControllerState",
+    LOAD_ESTIMATE: "swingboard_msgs/msg/LoadEstimate",
+    SAFETY_STATUS: "swingboard_msgs/msg/SafetyStatus",
+    SESSION_STATUS: "swingboard_msgs/msg/SessionStatus",
+    HAND_SWITCH: "std_msgs/msg/Bool",
+    EVENTS: "std_msgs/msg/String",
+    DIAGNOSTICS: "diagnostic_msgs/msg/DiagnosticArray",
+    PARAMETER_EVENTS: "rcl_interfaces/msg/ParameterEvent",
+    ROSOUT: "rcl_interfaces/msg/Log",
+}
+# Topics whose publishers keep their last message for late joiners (qos.LATCHED).
+LATCHED_TOPICS = (SESSION_STATUS, LOAD_ESTIMATE)
+
 # Services (global, under /swingboard).
 SESSION_START = NAMESPACE + "/session/start"        # swingboard_msgs/srv/Command
 SESSION_PAUSE = NAMESPACE + "/session/pause"

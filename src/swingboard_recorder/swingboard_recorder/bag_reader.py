@@ -3,7 +3,9 @@
 The sequential reader is used on purpose: it needs no summary section, so a file cut off by a
 crash is read up to its last complete record, and damage (truncation, bad CRC, garbage) ends the
 reading of that file with a problem noted instead of losing the whole bag. Every problem found is
-kept in :attr:`Bag.problems` for the tools to print.
+kept in :attr:`Bag.problems` for the tools to print, and so is a file whose messages are not in
+log-time order (what ``mcap doctor --strict-message-order`` checks; rosbag2 and the recorder
+write them in that order).
 """
 from __future__ import annotations
 
@@ -119,6 +121,7 @@ class Bag:
         schemas: dict[int, Schema] = {}
         channels: dict[int, Channel] = {}
         count, complete = 0, False
+        order = _OrderCheck()
         try:
             stream = open(path, "rb")
         except OSError as error:
@@ -141,6 +144,7 @@ class Bag:
                         if channel is None:
                             continue
                         count += 1
+                        order.see(record.log_time, count)
                         if wanted is None or channel.topic in wanted:
                             schema = schemas.get(channel.schema_id)
                             yield RawMessage(channel.topic, schema.name if schema else "",
@@ -159,7 +163,9 @@ class Bag:
                 self._note(
                     f"{path.name}: damaged or cut off near byte {position} ({_describe(error)}); "
                     f"kept the {count} messages before it")
+                order.note(self._note, path)
                 return
+        order.note(self._note, path)
         if complete:
             if path not in self.complete_files:
                 self.complete_files.append(path)
@@ -189,6 +195,29 @@ class Bag:
         for topic, n in failures.items():
             if n > 1:
                 self._note(f"{topic}: {n} messages could not be decoded")
+
+
+class _OrderCheck:
+    """Counts messages whose log time is earlier than an earlier message's in the same file."""
+
+    def __init__(self):
+        self.latest = None
+        self.out_of_order = 0
+        self.first = None   # (message number, its log time, the latest log time before it)
+
+    def see(self, log_time: int, number: int) -> None:
+        if self.latest is not None and log_time < self.latest:
+            self.out_of_order += 1
+            if self.first is None:
+                self.first = (number, log_time, self.latest)
+        else:
+            self.latest = log_time
+
+    def note(self, note, path: pathlib.Path) -> None:
+        if self.out_of_order:
+            number, log_time, latest = self.first
+            note(f"{path.name}: {self.out_of_order} messages out of log-time order (the first, "
+                 f"message {number}, is {(latest - log_time) * 1e-6:.3f} ms older than one before it)")
 
 
 def _describe(error: BaseException) -> str:

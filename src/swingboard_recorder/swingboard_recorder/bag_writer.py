@@ -1,7 +1,10 @@
 """Writing a rosbag2-layout MCAP bag directory (no rclpy): ``<dir>/<name>_<i>.mcap`` + metadata.yaml.
 
 :class:`BagWriter` does the file work (schemas, channels, chunked compressed messages, splits,
-the ``rosbag2`` metadata record, summary at close). :class:`BackgroundBagWriter` puts it on its
+the ``rosbag2`` metadata record, summary at close). Messages are written in non-decreasing log
+time (what ``mcap doctor --strict-message-order`` and rosbag2's players expect): the caller
+hands them in that order, and one that comes later than a newer one is written with the newest
+log time so far (counted in :attr:`BagWriter.late_messages`). :class:`BackgroundBagWriter` puts it on its
 own thread behind a lock-free queue so a ROS callback only appends ``(topic, bytes, time)``.
 
 Crash safety: every record the MCAP writer emits goes to the OS at once (no user-space buffer), a
@@ -120,6 +123,9 @@ class BagWriter:
         self.files: list[FileInfo] = []
         self._file_metadata: list[tuple[str, dict[str, str]]] = []
         self._channels: dict[str, int] = {}
+        self._fixed: set[str] = set()   # topics whose channel record (with its QoS) was written
+        self._last_log_time = 0
+        self.late_messages = 0
         self._writer: Writer | None = None
         self._stream: _DirectFile | None = None
         self._chunk_started: float | None = None
@@ -147,11 +153,15 @@ class BagWriter:
         self._channels = {}
         self._schemas: dict[str, int] = {}
         for topic in self.topics.values():
-            self._register(topic)
+            if topic.name in self._fixed:
+                self._register(topic)
         for name, data in self._file_metadata:
             self._writer.add_metadata(name, data)
 
     def _close_file(self) -> None:
+        for topic in self.topics.values():   # every declared topic has a channel, also one without messages
+            if topic.name not in self._channels:
+                self._register(topic)
         writer, self._writer = self._writer, None
         metadata = bag_metadata(self.files, list(self.topics.values()), self.custom_data)
         writer.add_metadata(ROSBAG2_METADATA_RECORD, {"serialized_metadata": dump_bag_metadata(metadata),
@@ -184,19 +194,30 @@ class BagWriter:
                          type_description_hash=(type_description_hash if type_description_hash
                                                 else definitions.type_description_hash(type_name)))
         self.topics[topic] = info
-        self._register(info)
 
-    def _register(self, topic: TopicInfo) -> None:
+    def update_topic(self, topic: str, offered_qos_profiles: list[dict[str, Any]]) -> None:
+        """The publishers' offered QoS of a declared topic, learnt after its declaration.
+
+        A topic's MCAP channel record is written with its first message (or at the close), and
+        from then on its QoS stays as written, in every file and in metadata.yaml: readers such as
+        ``rosbags`` match a channel to its metadata.yaml entry by them. Later offers are ignored.
+        """
+        if topic not in self._fixed:
+            self.topics[topic].offered_qos_profiles = list(offered_qos_profiles)
+
+    def _register(self, topic: TopicInfo) -> int:
         schema_id = self._schemas.get(topic.type)
         if schema_id is None:
             schema_id = self._writer.register_schema(
                 name=topic.type, encoding=definitions.SCHEMA_ENCODING,
                 data=definitions.full_definition(topic.type).encode())
             self._schemas[topic.type] = schema_id
-        self._channels[topic.name] = self._writer.register_channel(
+        self._fixed.add(topic.name)
+        channel_id = self._channels[topic.name] = self._writer.register_channel(
             topic=topic.name, message_encoding=definitions.MESSAGE_ENCODING, schema_id=schema_id,
             metadata={"offered_qos_profiles": dump_qos_profiles(topic.offered_qos_profiles),
                       "topic_type_hash": topic.type_description_hash})
+        return channel_id
 
     def write(self, topic: str, data: bytes, log_time: int, publish_time: int | None = None,
               sequence: int = 0) -> None:
@@ -204,13 +225,20 @@ class BagWriter:
         info = self.topics.get(topic)
         if info is None:
             raise BagError(f"message on undeclared topic {topic}")
+        if log_time < self._last_log_time:
+            log_time = self._last_log_time
+            self.late_messages += 1
+        self._last_log_time = log_time
         if self._should_split(log_time):
             self._close_file()
             self._open_file()
         now = self._clock()
         if self._chunk_started is None:
             self._chunk_started = now
-        self._writer.add_message(self._channels[topic], log_time=log_time, data=data,
+        channel_id = self._channels.get(topic)
+        if channel_id is None:
+            channel_id = self._register(info)
+        self._writer.add_message(channel_id, log_time=log_time, data=data,
                                  publish_time=log_time if publish_time is None else publish_time,
                                  sequence=sequence)
         info.message_count += 1
@@ -274,8 +302,16 @@ class BackgroundBagWriter:
         definitions.full_definition(type_name)
         self._queue.append(("topic", (topic, type_name, list(offered_qos_profiles), type_description_hash)))
 
+    def update_topic(self, topic, offered_qos_profiles):
+        """Queue new offered QoS of a declared topic (see :meth:`BagWriter.update_topic`)."""
+        self._queue.append(("update", (topic, list(offered_qos_profiles))))
+
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
         self._queue.append(("metadata", (name, dict(data))))
+
+    @property
+    def late_messages(self) -> int:
+        return self._writer.late_messages
 
     def write(self, topic: str, data: bytes, log_time: int, publish_time: int | None = None) -> None:
         self._queue.append((topic, data, log_time, publish_time))
@@ -299,6 +335,8 @@ class BackgroundBagWriter:
                     writer.add_topic(*item[1])
                 elif item[0] == "metadata":
                     writer.add_metadata(*item[1])
+                elif item[0] == "update":
+                    writer.update_topic(*item[1])
                 else:
                     writer.write(*item)
                     self.written += 1

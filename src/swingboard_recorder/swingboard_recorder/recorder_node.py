@@ -1,9 +1,13 @@
 """Session recorder node: every configured topic, as serialized CDR, into a rosbag2-layout MCAP bag.
 
-A thin rclpy shell around :mod:`swingboard_recorder.bag_writer`: it polls the ROS graph for
-topics matching ``topics`` (glob patterns), subscribes to each with ``raw=True`` (no
-deserialization) using the recorder QoS adapted to what the publishers offer, and hands
-``(topic, bytes, receive time)`` to the background writer thread. It also snapshots the
+A thin rclpy shell around :mod:`swingboard_recorder.bag_writer`. At start it subscribes to every
+topic of the bed (``swingboard_common.names.TOPIC_TYPES``) that matches ``topics`` (glob
+patterns), before any publisher exists, so the first message of even a short-lived publisher (a
+hand-switch press) is recorded; it polls the ROS graph for further matching topics and
+subscribes to those with the recorder QoS adapted to what their publishers offer. Subscriptions
+are ``raw=True`` (no deserialization) in a :class:`~swingboard_common.intake.TakenByThread`
+group of this one node: its intake thread takes the queued messages of all topics, and hands
+them to the background writer thread in log-time (receive-time) order. It also snapshots the
 parameters of the swingboard nodes (standard ListParameters/GetParameters services) into MCAP
 metadata records ``swingboard/parameters/<node>``, so a bag describes the session settings.
 """
@@ -11,8 +15,10 @@ from __future__ import annotations
 
 import datetime
 import fnmatch
+import heapq
 import importlib
 import json
+import math
 import pathlib
 import sys
 import threading
@@ -25,6 +31,7 @@ from rclpy.parameter import parameter_value_to_python
 from rclpy.parameter_client import AsyncParameterClient
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from swingboard_common import names
+from swingboard_common.intake import TakenByThread, taken_by_thread
 from swingboard_common.parameters import ParameterSpec, declare_parameters, validate_choices
 from swingboard_common.qos import RECORDER, STATUS
 
@@ -61,6 +68,9 @@ SPECS = {spec.name: spec for spec in (
                   minimum=0.05, maximum=60.0, read_only=True),
     ParameterSpec("intake_period", 0.005, "s between takes of the queued messages (batched intake)",
                   minimum=0.0005, maximum=0.5, read_only=True),
+    ParameterSpec("reorder_window", 0.05, "s a taken message is held back so that messages of other "
+                  "topics received before it are written first (log-time order)",
+                  minimum=0.0, maximum=5.0, read_only=True),
     ParameterSpec("parameter_nodes", [names.TRAJECTORY_GENERATOR, names.CONTROLLER,
                                       names.SAFETY_MONITOR, names.DRIVER],
                   "nodes whose parameters are stored in the bag when they appear", read_only=True),
@@ -71,6 +81,18 @@ def message_class(type_name: str):
     """The Python message class of ``pkg/msg/Type``."""
     package, namespace, name = type_name.split("/")
     return getattr(importlib.import_module(f"{package}.{namespace}"), name)
+
+
+def known_topic_qos(topic: str) -> QoSProfile:
+    """What the recorder subscribes a topic of the bed with before any publisher is seen.
+
+    Reliable (every publisher of the bed is, and a reliable reader gets every sample a reliable
+    writer still holds); transient-local for the latched topics, so their last value arrives.
+    """
+    latched = topic in names.LATCHED_TOPICS
+    return QoSProfile(history=RECORDER.history, depth=RECORDER.depth,
+                      reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
 
 
 def subscription_qos(offers) -> QoSProfile:
@@ -110,12 +132,14 @@ class RecorderNode(Node):
         self.queue_overflows = 0
         self.received = 0
         self.intake_error: Exception | None = None
+        self.late_messages = 0
         self._sources: tuple = ()
-        # Subscriptions live on a node no executor spins: the intake thread takes their messages.
-        self._intake = Node(f"{names.RECORDER}_intake", context=self.context,
-                            start_parameter_services=False, enable_rosout=False)
+        # The intake thread, not the executor, takes the messages of these subscriptions.
+        self._intake_group = TakenByThread()
         self._stop_intake = threading.Event()
         self._recorded: dict[str, object] = {}
+        self._types: dict[str, str] = {}
+        self._offers_seen: dict[str, int] = {}
         self._refused: set[str] = set()
         self._parameter_clients: dict[str, AsyncParameterClient] = {}
         self._parameters_requested: set[str] = set()
@@ -134,6 +158,9 @@ class RecorderNode(Node):
         self.create_timer(self.settings["discovery_period"], self.discover)
         self.create_timer(1.0, self._publish_diagnostics)
         self.get_logger().info(f"recording {', '.join(self.settings['topics'])} to {directory}")
+        for topic, type_name in names.TOPIC_TYPES.items():
+            if self._wanted(topic):
+                self._subscribe(topic, type_name, [], known_topic_qos(topic))
         self._intake_thread = threading.Thread(target=self._take_loop, name="recorder-intake", daemon=True)
         self._intake_thread.start()
         self.discover()
@@ -148,7 +175,10 @@ class RecorderNode(Node):
     def discover(self) -> None:
         """Subscribe to every new wanted topic on the graph and snapshot new nodes' parameters."""
         for topic, types in self.get_topic_names_and_types():
-            if topic in self._recorded or topic in self._refused or not self._wanted(topic):
+            if topic in self._refused or not self._wanted(topic):
+                continue
+            if topic in self._recorded:
+                self._check_offers(topic)
                 continue
             offers = self.get_publishers_info_by_topic(topic)
             if not offers:
@@ -156,26 +186,59 @@ class RecorderNode(Node):
             if len(types) != 1:
                 self._refuse(topic, f"has several types ({', '.join(types)})")
                 continue
-            self._subscribe(topic, types[0], offers)
+            self._subscribe(topic, types[0], offers, subscription_qos(offers))
         self._snapshot_new_nodes()
+
+    def _learn_offers(self, topic: str) -> None:
+        """The offered QoS of a topic's publishers, for the bag, at its first message."""
+        offers = self.get_publishers_info_by_topic(topic)
+        if offers:
+            self.writer.update_topic(topic, [qos_record(o.qos_profile) for o in offers])
+
+    def _check_offers(self, topic: str) -> None:
+        """A subscribed topic's publishers: their offered QoS into the bag, mismatches said once."""
+        offers = self.get_publishers_info_by_topic(topic)
+        if len(offers) == self._offers_seen.get(topic, 0):
+            return
+        self._offers_seen[topic] = len(offers)
+        if not offers:
+            return
+        self.writer.update_topic(topic, [qos_record(o.qos_profile) for o in offers])
+        subscription = self._recorded[topic]
+        for offer in offers:
+            who = f"{offer.node_namespace.rstrip('/')}/{offer.node_name}"
+            if offer.topic_type != self._types[topic]:
+                self.get_logger().error(f"{topic}: publisher {who} has type {offer.topic_type}, recorded "
+                                        f"is {self._types[topic]}: its messages are not recorded")
+            elif (subscription.qos_profile.reliability == ReliabilityPolicy.RELIABLE
+                  and offer.qos_profile.reliability != ReliabilityPolicy.RELIABLE):
+                self.get_logger().error(f"{topic}: publisher {who} offers best effort, the recorder "
+                                        "subscribed reliable: its messages are not recorded")
 
     def _refuse(self, topic: str, reason: str) -> None:
         self._refused.add(topic)
         self.get_logger().error(f"not recording {topic}: {reason}")
 
-    def _subscribe(self, topic: str, type_name: str, offers) -> None:
+    def _subscribe(self, topic: str, type_name: str, offers, qos: QoSProfile) -> None:
+        """Subscribe ``topic``; ``offers`` (may be empty) are its publishers' QoS, for the bag.
+
+        Without offers, those of the publishers seen when the first message is taken go into the
+        bag (or, for a publisher already gone, the QoS the recorder subscribed with).
+        """
         try:
             msg_type = message_class(type_name)
             type_hash = next((_hash_string(o.topic_type_hash) for o in offers
                               if o.topic_type_hash.version > 0), None)
-            self.writer.add_topic(topic, type_name, [qos_record(o.qos_profile) for o in offers],
-                                  type_hash)
+            self.writer.add_topic(topic, type_name, [qos_record(o.qos_profile) for o in offers]
+                                  or [qos_record(qos)], type_hash)
         except (DefinitionError, ImportError, AttributeError, ValueError) as error:
             self._refuse(topic, f"type {type_name}: {error}")
             return
-        subscription = self._intake.create_subscription(
-            msg_type, topic, _never_called, subscription_qos(offers), raw=True)
+        subscription = self.create_subscription(msg_type, topic, taken_by_thread, qos, raw=True,
+                                                callback_group=self._intake_group)
         self._recorded[topic] = subscription
+        self._types[topic] = type_name
+        self._offers_seen[topic] = len(offers)
         self._sources = self._sources + ((topic, subscription),)
         self.get_logger().info(f"recording {topic} ({type_name})")
 
@@ -185,28 +248,54 @@ class RecorderNode(Node):
         Taking in batches from the DDS queues (depth RECORDER.depth) costs a fraction of an
         executor round per message; a batch that fills a whole queue means messages may have
         been overwritten before they were taken, and is counted in ``queue_overflows``.
+
+        Log-time order: the topics are taken one after the other, so a sweep ends with messages
+        of the first topics that arrived after those of the last. Taken messages wait in a heap
+        by receive time; once a sweep has begun at time T, every message received before T has
+        been taken, so everything received before ``T - reorder_window`` is written, oldest
+        first. (The window covers a receive time stamped a moment before its message reaches
+        the queue; a message later still is written with the last written log time, counted in
+        ``late_messages`` by the bag writer.)
         """
         write, clock, period = self.writer.write, time.time_ns, self.settings["intake_period"]
+        window_ns = int(self.settings["reorder_window"] * 1e9)
         depth = RECORDER.depth
+        pending: list = []
+        push, pop = heapq.heappush, heapq.heappop
+        seen: set[str] = set()
+        order = 0
         stopping = False
         try:
             while not stopping:
                 stopping = self._stop_intake.wait(period)   # after the stop: one last full take
+                sweep_start = clock()
                 for topic, subscription in self._sources:
                     handle, msg_type, taken_here = subscription.handle, subscription.msg_type, 0
                     with handle:
                         while (taken := handle.take_message(msg_type, True)) is not None:
                             data, info = taken
-                            write(topic, data, info.get("received_timestamp") or clock(),
-                                  info.get("source_timestamp") or None)
+                            order += 1
+                            push(pending, (info.get("received_timestamp") or clock(), order, topic, data,
+                                           info.get("source_timestamp") or None))
                             taken_here += 1
                     self.received += taken_here
+                    if taken_here and topic not in seen:
+                        seen.add(topic)
+                        self._learn_offers(topic)
                     if taken_here >= depth:
                         self.queue_overflows += 1
+                horizon = math.inf if stopping else sweep_start - window_ns
+                while pending and pending[0][0] < horizon:
+                    log_time, _, topic, data, publish_time = pop(pending)
+                    write(topic, data, log_time, publish_time)
         except Exception as error:  # e.g. the context shut down under us: say so, stop taking
             self.intake_error = error
             if not self._stop_intake.is_set():
                 self.get_logger().error(f"intake stopped, nothing more is recorded: {error}")
+        finally:
+            while pending:   # what was taken is written, also when the intake stops on an error
+                log_time, _, topic, data, publish_time = pop(pending)
+                write(topic, data, log_time, publish_time)
 
     # -- session parameters ------------------------------------------------------------------
     def _snapshot_new_nodes(self) -> None:
@@ -250,7 +339,8 @@ class RecorderNode(Node):
                           f"{len(self._recorded)} topics, {self.writer.written} messages written")
         status.values = [KeyValue(key=k, value=str(v)) for k, v in (
             ("received", self.received), ("written", self.writer.written),
-            ("backlog", self.writer.backlog), ("queue_overflows", self.queue_overflows))]
+            ("backlog", self.writer.backlog), ("queue_overflows", self.queue_overflows),
+            ("late_messages", self.writer.late_messages))]
         array = DiagnosticArray(status=[status])
         array.header.stamp = self.get_clock().now().to_msg()
         self._diagnostics.publish(array)
@@ -262,7 +352,8 @@ class RecorderNode(Node):
         self._stop_intake.set()
         self._intake_thread.join()
         self._sources = ()
-        self._intake.destroy_node()
+        for subscription in self._recorded.values():
+            self.destroy_subscription(subscription)
         self._recorded.clear()
         try:
             metadata = self.writer.close()
@@ -270,10 +361,6 @@ class RecorderNode(Node):
                                    f"{self.queue_overflows} queue overflows")
         finally:
             super().destroy_node()
-
-
-def _never_called(_message) -> None:
-    """Callback of the intake subscriptions, which no executor runs."""
 
 
 def _hash_string(type_hash) -> str:

@@ -46,6 +46,7 @@ def _truncate(path, fraction):
     path.write_bytes(data[:int(len(data) * fraction)])
 
 
+@pytest.mark.damaged_bags
 def test_truncated_bag_reports_what_is_readable(make_session_bag, capsys):
     bag = make_session_bag("cut", seconds=6.0, chunk_size=16384)
     path = next(bag["directory"].glob("*.mcap"))
@@ -60,6 +61,7 @@ def test_truncated_bag_reports_what_is_readable(make_session_bag, capsys):
     assert any("kept the" in p for p in read.problems)
 
 
+@pytest.mark.damaged_bags
 def test_corrupted_chunk_stops_at_the_damage_with_a_clear_problem(make_session_bag):
     bag = make_session_bag("corrupt", seconds=6.0, chunk_size=16384)
     path = next(bag["directory"].glob("*.mcap"))
@@ -73,6 +75,7 @@ def test_corrupted_chunk_stops_at_the_damage_with_a_clear_problem(make_session_b
     assert any("damaged or cut off" in p for p in read.problems)
 
 
+@pytest.mark.damaged_bags
 def test_missing_metadata_is_a_problem_but_the_files_are_read(session_bag):
     (session_bag["directory"] / "metadata.yaml").unlink()
     read = Bag(session_bag["directory"])
@@ -80,6 +83,7 @@ def test_missing_metadata_is_a_problem_but_the_files_are_read(session_bag):
     assert any("no metadata.yaml" in p for p in read.problems)
 
 
+@pytest.mark.damaged_bags
 def test_garbage_metadata_is_a_problem(session_bag):
     (session_bag["directory"] / "metadata.yaml").write_text("rosbag2_bagfile_information: [1, 2\n")
     read = Bag(session_bag["directory"])

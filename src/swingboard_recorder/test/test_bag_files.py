@@ -122,3 +122,41 @@ def test_an_existing_bag_is_never_overwritten(session_bag):
     with pytest.raises(BagError, match="already holds a bag"):
         BagWriter(session_bag["directory"], session_bag["directory"].name)
     assert {p: p.stat().st_size for p in session_bag["directory"].iterdir()} == before
+
+
+def test_a_message_older_than_one_written_keeps_the_file_in_log_time_order(tmp_path):
+    from rclpy.serialization import deserialize_message, serialize_message
+    from std_msgs.msg import String
+    from swingboard_recorder.bag_reader import Bag
+
+    writer = BagWriter(tmp_path / "late", "late")
+    writer.add_topic("/a", "std_msgs/msg/String")
+    for log_time, text in ((100, "first"), (300, "newest"), (200, "late"), (400, "last")):
+        writer.write("/a", serialize_message(String(data=text)), log_time)
+    writer.close()
+    assert writer.late_messages == 1
+    with open(tmp_path / "late" / "late_0.mcap", "rb") as stream:
+        times = [(m.log_time, deserialize_message(m.data, String).data)
+                 for _, _, m in make_reader(stream).iter_messages(log_time_order=False)]
+    assert times == [(100, "first"), (300, "newest"), (300, "late"), (400, "last")]
+    assert Bag(tmp_path / "late").problems == []
+
+
+@pytest.mark.damaged_bags
+def test_the_reader_names_a_file_out_of_log_time_order(tmp_path):
+    from mcap.writer import Writer
+    from swingboard_recorder.bag_reader import Bag
+
+    path = tmp_path / "disordered.mcap"
+    with open(path, "wb") as stream:   # what per-topic batches wrote: mcap doctor --strict-message-order fails
+        writer = Writer(stream)
+        writer.start(profile="ros2", library="test")
+        schema = writer.register_schema("std_msgs/msg/String", "ros2msg", b"string data")
+        channel = writer.register_channel("/chatter", "cdr", schema)
+        for log_time in (10, 30, 20, 40, 5):
+            writer.add_message(channel, log_time=log_time, data=b"\0\1\0\0\1\0\0\0\0\0\0\0", publish_time=log_time)
+        writer.finish()
+    bag = Bag(path)
+    assert len(list(bag.messages())) == 5
+    assert bag.problems == ["disordered.mcap: 2 messages out of log-time order (the first, message 3, "
+                            "is 0.000 ms older than one before it)"]

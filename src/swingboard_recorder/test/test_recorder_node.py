@@ -16,7 +16,9 @@ from rclpy.parameter import Parameter
 from rclpy.serialization import deserialize_message
 
 from swingboard_common.qos import CONTROL, LATCHED, STATUS
-from swingboard_msgs.msg import BoardState, Fault, SafetyStatus, SessionStatus, TherapySetpoint
+from std_msgs.msg import Bool
+from swingboard_msgs.msg import (BoardState, Fault, SafetyStatus, SessionStatus, TherapySetpoint,
+                                 TorqueCommand)
 from swingboard_recorder import definitions
 from swingboard_recorder.recorder_node import RecorderNode
 
@@ -92,7 +94,10 @@ def test_records_real_messages_field_by_field(ros_nodes, spin, tmp_path, assert_
     assert records["swingboard/session"]["session_id"] == "rec"
     info = yaml.safe_load((tmp_path / "rec" / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     counts = {t["topic_metadata"]["name"]: t["message_count"] for t in info["topics_with_message_count"]}
-    assert counts == {summary.channels[i].topic: n for i, n in summary.statistics.channel_message_counts.items()}
+    # every topic of the bed was subscribed from the start: declared, also those without messages
+    assert counts == {channel.topic: summary.statistics.channel_message_counts.get(i, 0)
+                      for i, channel in summary.channels.items()}
+    assert counts["/swingboard/hand_switch"] == 0
     assert info["message_count"] == summary.statistics.message_count
 
 
@@ -119,6 +124,7 @@ def _read_until_damage(path):
     return out, None
 
 
+@pytest.mark.damaged_bags
 def test_sigkill_loses_at_most_the_chunk_in_progress(ros_nodes, spin, processes, tmp_path):
     recorder = processes.python(["-m", "swingboard_recorder.recorder_node", "--ros-args",
                                  "-p", f"output_directory:={tmp_path}", "-p", "session_id:=killed",
@@ -174,3 +180,70 @@ def test_a_stopped_recorder_closes_a_complete_bag(ros_nodes, spin, processes, tm
     assert summary.statistics.channel_message_counts[topic_ids["/swingboard/board_state"]] == 100
     log = open(recorder.log_path).read()
     assert "Traceback" not in log and "bag " in log
+
+
+_ONE_PRESS = """
+import sys, time
+import rclpy
+from std_msgs.msg import Bool
+from swingboard_common import names, qos
+rclpy.init()
+node = rclpy.create_node("hand_switch_once")
+publisher = node.create_publisher(Bool, names.HAND_SWITCH, qos.STATUS)
+deadline = time.monotonic() + 3.0            # like `ros2 topic pub --once`: wait for a subscriber
+while publisher.get_subscription_count() < 1 and time.monotonic() < deadline:
+    time.sleep(0.01)
+print("matched", publisher.get_subscription_count(), flush=True)
+publisher.publish(Bool(data=True))
+time.sleep(0.3)                              # and stay a moment, then exit at once
+node.destroy_node()
+rclpy.shutdown()
+"""
+
+
+def test_a_short_lived_publishers_hand_switch_press_is_in_the_bag(ros_nodes, spin, processes, tmp_path):
+    # Discovery slowed down on purpose: the bed's topics must be subscribed without it.
+    recorder = processes.python(["-m", "swingboard_recorder.recorder_node", "--ros-args",
+                                 "-p", f"output_directory:={tmp_path}", "-p", "session_id:=press",
+                                 "-p", "discovery_period:=30.0"], name="recorder")
+    watcher = ros_nodes.node("watcher")
+    executor = ros_nodes.executor(watcher)
+    assert spin(executor, lambda: ("recorder", "/") in watcher.get_node_names_and_namespaces(), 30.0)
+    spin(executor, lambda: False, 0.5)
+    press = processes.python(_ONE_PRESS, name="press")
+    assert press.wait(timeout=30) == 0, open(press.log_path).read()
+    spin(executor, lambda: False, 0.5)
+    os.kill(recorder.pid, signal.SIGINT)
+    assert recorder.wait(timeout=30) == 0, open(recorder.log_path).read()
+
+    from swingboard_recorder.bag_reader import Bag
+    bag = Bag(tmp_path / "press")
+    presses = [deserialize_message(m.data, Bool).data for m in bag.messages(["/swingboard/hand_switch"])]
+    assert presses == [True], open(press.log_path).read()
+    assert bag.problems == []
+
+
+def test_messages_of_all_topics_are_written_in_log_time_order(ros_nodes, spin, tmp_path):
+    sources = [ros_nodes.node(f"source_{i}") for i in range(3)]
+    publishers = [node.create_publisher(kind, topic, CONTROL) for node, (kind, topic) in zip(sources, (
+        (BoardState, "/swingboard/board_state"), (TherapySetpoint, "/swingboard/setpoint"),
+        (TorqueCommand, "/swingboard/torque_command")))]
+    recorder = ros_nodes.node(RecorderNode, parameter_overrides=[
+        Parameter("output_directory", value=str(tmp_path)), Parameter("session_id", value="ordered"),
+        Parameter("topics", value=["/swingboard/*"]), Parameter("intake_period", value=0.05)])
+    executor = ros_nodes.executor(*sources, recorder)
+    _wait_matched(executor, spin, publishers)
+    for i in range(600):   # interleaved, faster than one intake period: each take holds all three
+        for publisher in publishers:
+            publisher.publish(publisher.msg_type())
+        if i % 50 == 0:
+            time.sleep(0.01)
+    assert spin(executor, lambda: recorder.received >= 1800, 20.0), recorder.received
+    recorder.destroy_node()
+
+    with open(tmp_path / "ordered" / "ordered_0.mcap", "rb") as stream:
+        records = [(m.log_time, c.topic) for _, c, m in make_reader(stream).iter_messages(log_time_order=False)]
+    assert len(records) == 1800
+    times = [t for t, _ in records]
+    assert times == sorted(times), "file order is not log-time order"
+    assert len({topic for _, topic in records[:300]}) == 3, "per-topic batches"
