@@ -200,10 +200,58 @@ class LinkageDynamics:
                          -g * v1 * math.sin(rocker_world)])
 
 
+ZERO_ORDER_HOLD = 'zero_order_hold'
+CONTINUOUS = 'continuous'
+INPUT_MODES = (ZERO_ORDER_HOLD, CONTINUOUS)
+
+
+def rk4_step(acceleration, q, w, t, dt, torque_of):
+    """One classical RK4 step of q'' = acceleration(q, q', tau) with tau = torque_of(t, q, q').
+
+    Parameters
+    ----------
+    acceleration : callable
+        ``acceleration(q, qd, tau)`` in rad/s^2 (q rad, qd rad/s, tau N m at the crank).
+    q, w : float
+        Crank angle (rad) and velocity (rad/s) at time ``t`` (s).
+    dt : float
+        Step, s.
+    torque_of : callable
+        ``torque_of(t, q, qd)`` -> total crank torque (N m), evaluated at every RK4 stage
+        (t, t + dt/2 twice, t + dt) with that stage's state: a smooth input is then integrated
+        to RK4's fourth order. A zero-order hold is ``lambda t, q, qd: value``.
+
+    Returns
+    -------
+    tuple of float
+        (q, qd) at ``t + dt``.
+    """
+    half = 0.5 * dt
+    t_mid = t + half
+    k1q, k1w = w, acceleration(q, w, torque_of(t, q, w))
+    q2, w2 = q + half * k1q, w + half * k1w
+    k2q, k2w = w2, acceleration(q2, w2, torque_of(t_mid, q2, w2))
+    q3, w3 = q + half * k2q, w + half * k2w
+    k3q, k3w = w3, acceleration(q3, w3, torque_of(t_mid, q3, w3))
+    q4, w4 = q + dt * k3q, w + dt * k3w
+    k4q, k4w = w4, acceleration(q4, w4, torque_of(t + dt, q4, w4))
+    return (q + dt / 6.0 * (k1q + 2.0 * k2q + 2.0 * k3q + k4q),
+            w + dt / 6.0 * (k1w + 2.0 * k2w + 2.0 * k3w + k4w))
+
+
 class Plant:
     """The simulated bed: the crank under motor torque, integrated with fixed-step RK4.
 
-    The torques are held constant over a step (zero-order hold, as a drive applies them).
+    Two input modes:
+
+    - **zero-order hold** (:meth:`step_held`, alias :meth:`step`): the torque is one value held
+      constant over the step, as a drive applies its torque command once per cycle. This is the
+      emulated drive's mode (swingboard_driver) and the controller tests'.
+    - **continuous** (:meth:`step_continuous`): the torque is a function of time and state,
+      evaluated at every RK4 stage, for inputs that vary inside a step (a sine drive, a spring
+      law). A smooth input is then integrated to fourth order; holding it instead is first order.
+
+    Units: q rad, qd rad/s, qdd rad/s^2, torque N m at the crank (+ counter-clockwise), t s.
     """
 
     def __init__(self, dynamics, crank_angle=0.0, crank_velocity=0.0):
@@ -211,7 +259,7 @@ class Plant:
         self.reset(crank_angle, crank_velocity)
 
     def reset(self, crank_angle, crank_velocity=0.0):
-        """Put the crank at a state (rad, rad/s) with zero acceleration history."""
+        """Put the crank at a state (rad, rad/s) with zero acceleration history, time 0 s."""
         if not (math.isfinite(crank_angle) and math.isfinite(crank_velocity)):
             raise ValueError('crank state must be finite')
         self.crank_angle = float(crank_angle)
@@ -220,31 +268,61 @@ class Plant:
             self.crank_angle, self.crank_velocity, 0.0)
         self.time = 0.0
 
-    def step(self, torque, dt, external_torque=0.0):
-        """Advance by ``dt`` s under crank torque ``torque`` and ``external_torque`` (N m).
+    def _finish(self, q, w, tau_end, dt):
+        if not (math.isfinite(q) and math.isfinite(w)):
+            raise ValueError(f'simulation diverged at t = {self.time + dt:.6g} s (non-finite '
+                             f'crank state); reduce the time step or check the model')
+        self.crank_angle, self.crank_velocity = q, w
+        self.crank_acceleration = self.dynamics.forward_acceleration(q, w, tau_end)
+        self.time += dt
+        return self.crank_angle, self.crank_velocity, self.crank_acceleration
+
+    @staticmethod
+    def _check_dt(dt):
+        if not (dt > 0.0 and math.isfinite(dt)):
+            raise ValueError(f'time step must be positive (got {dt!r})')
+
+    def step_held(self, torque, dt, external_torque=0.0):
+        """Zero-order hold: advance by ``dt`` s with ``torque`` and ``external_torque`` (N m)
+        held constant over the step (the drive's input mode).
 
         Returns
         -------
         tuple
-            (q, qd, qdd) after the step; qdd is the acceleration at the new state under the
-            same torques.
+            (q rad, qd rad/s, qdd rad/s^2) after the step; qdd is the acceleration at the new
+            state under the same torques.
         """
-        if not (dt > 0.0 and math.isfinite(dt)):
-            raise ValueError(f'time step must be positive (got {dt!r})')
+        self._check_dt(dt)
         if not (math.isfinite(torque) and math.isfinite(external_torque)):
             raise ValueError('torques must be finite')
-        accel = self.dynamics.forward_acceleration
         tau = torque + external_torque
-        q, w = self.crank_angle, self.crank_velocity
-        k1q, k1w = w, accel(q, w, tau)
-        k2q, k2w = w + 0.5 * dt * k1w, accel(q + 0.5 * dt * k1q, w + 0.5 * dt * k1w, tau)
-        k3q, k3w = w + 0.5 * dt * k2w, accel(q + 0.5 * dt * k2q, w + 0.5 * dt * k2w, tau)
-        k4q, k4w = w + dt * k3w, accel(q + dt * k3q, w + dt * k3w, tau)
-        self.crank_angle = q + dt / 6.0 * (k1q + 2.0 * k2q + 2.0 * k3q + k4q)
-        self.crank_velocity = w + dt / 6.0 * (k1w + 2.0 * k2w + 2.0 * k3w + k4w)
-        self.crank_acceleration = accel(self.crank_angle, self.crank_velocity, tau)
-        self.time += dt
-        return self.crank_angle, self.crank_velocity, self.crank_acceleration
+        q, w = rk4_step(self.dynamics.forward_acceleration, self.crank_angle,
+                        self.crank_velocity, self.time, dt, lambda t, q, w: tau)
+        return self._finish(q, w, tau, dt)
+
+    step = step_held  # the name the emulated drive and the controller tests call
+
+    def step_continuous(self, torque_of, dt):
+        """Continuous input: advance by ``dt`` s with the crank torque ``torque_of(t, q, qd)``
+        (N m; t s since the last :meth:`reset`, q rad, qd rad/s) evaluated at every RK4 stage.
+
+        Returns
+        -------
+        tuple
+            (q, qd, qdd) after the step; qdd under ``torque_of`` at the new time and state.
+        """
+        self._check_dt(dt)
+
+        def checked(t, q, w):
+            value = torque_of(t, q, w)
+            if not math.isfinite(value):
+                raise ValueError(f'input torque is not finite at t = {t:.6g} s')
+            return value
+
+        q, w = rk4_step(self.dynamics.forward_acceleration, self.crank_angle,
+                        self.crank_velocity, self.time, dt, checked)
+        return self._finish(q, w, checked(self.time + dt, q, w), dt)
 
 
-__all__ = ['LinkageDynamics', 'Plant', 'TorqueBreakdown', 'parameter_tuple', 'rocker_bodies']
+__all__ = ['CONTINUOUS', 'INPUT_MODES', 'LinkageDynamics', 'Plant', 'TorqueBreakdown',
+           'ZERO_ORDER_HOLD', 'parameter_tuple', 'rk4_step', 'rocker_bodies']

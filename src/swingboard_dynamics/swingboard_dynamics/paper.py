@@ -13,7 +13,7 @@ import math
 import numpy as np
 
 from .analysis import analyze, constant_speed_motion, energy_drift, periodicity, point_metrics
-from .dynamics import LinkageDynamics, Plant
+from .dynamics import LinkageDynamics
 from .kinematics import Linkage
 
 PAPER_INITIAL_LENGTHS = {'crank': 0.150, 'coupler': 0.400, 'rocker': 0.350, 'ground': 0.500}
@@ -52,15 +52,50 @@ def _scaled(config, factor):
     return dataclasses.replace(config, **changes)
 
 
-def paper_drive_from_rest(dynamics, duration=20.0, dt=1e-3):
-    """The paper's drive tau = 2.5 sin(2 pi t) N m from q = 0 at rest: the crank's angle range
-    and final angle (rad)."""
-    plant = Plant(dynamics, crank_angle=0.0, crank_velocity=0.0)
-    low = high = q = 0.0
-    for k in range(round(duration / dt)):
-        q, _, _ = plant.step(2.5 * math.sin(2.0 * math.pi * k * dt), dt)
-        low, high = min(low, q), max(high, q)
-    return low, high, q
+PAPER_DRIVE_AMPLITUDE, PAPER_DRIVE_FREQUENCY = 2.5, 1.0   # N m, Hz: tau = 2.5 sin(2 pi t)
+PAPER_DRIVE_DT = 2.5e-4    # s: RK4 step of the sine-drive row (step-halving estimate below)
+WELL_CONDITIONED_S = 2.5   # s: the swing-up over which the row's trajectory is verified
+
+
+def paper_drive_from_rest(dynamics, duration=20.0, dt=PAPER_DRIVE_DT):
+    """The paper's drive tau = 2.5 sin(2 pi t) N m from q = 0 rad at rest, integrated with
+    fixed-step RK4 with the torque evaluated at every stage (``input_mode='continuous'``).
+
+    The run is repeated at ``2 dt``: |q_dt - q_2dt| / 15 estimates the error of q_dt (RK4 is
+    fourth order). The driven swing is sensitive to initial conditions: the estimate grows
+    by orders of magnitude after the first few seconds, so the row says up to which time the
+    trajectory is known to 1e-6 rad.
+
+    Parameters
+    ----------
+    duration : float
+        s.
+    dt : float
+        RK4 step, s.
+
+    Returns
+    -------
+    dict
+        't' (s), 'q' (rad) arrays on the ``dt`` grid; 'low', 'high', 'final' (rad),
+        't_low', 't_high' (s, where the extremes are reached), 'error_estimate_rad' (max over
+        the run), 'error_estimate_early_rad' (max over the first :data:`WELL_CONDITIONED_S` s),
+        'dt_s', 'duration_s'.
+    """
+    from .simulate import simulate
+    steps = round(duration / dt)
+    fine = simulate(dynamics, 0.0, 0.0, dt, steps, 'sine', PAPER_DRIVE_AMPLITUDE,
+                    PAPER_DRIVE_FREQUENCY, engine='python', input_mode='continuous')
+    coarse = simulate(dynamics, 0.0, 0.0, 2.0 * dt, steps // 2, 'sine', PAPER_DRIVE_AMPLITUDE,
+                      PAPER_DRIVE_FREQUENCY, engine='python', input_mode='continuous')
+    t, q = fine['t'], fine['q']
+    estimate = np.abs(q[::2][:coarse['q'].size] - coarse['q']) / 15.0
+    early = coarse['t'] <= WELL_CONDITIONED_S + 1e-12
+    low, high = int(np.argmin(q)), int(np.argmax(q))
+    return {'t': t, 'q': q, 'low': float(q[low]), 'high': float(q[high]), 'final': float(q[-1]),
+            't_low': float(t[low]), 't_high': float(t[high]),
+            'error_estimate_rad': float(np.max(estimate)),
+            'error_estimate_early_rad': float(np.max(estimate[early])),
+            'dt_s': dt, 'duration_s': duration}
 
 
 def compare(config, tolerance=0.05):
@@ -160,12 +195,19 @@ def compare(config, tolerance=0.05):
         f'{report["stress_mpa"]["rocker"]["von_mises"]:.1f} MPa rocker, min safety factor '
         f'{report["min_safety_factor"]:.2f}', False,
         'the crank must carry the drive torque in bending at its root')
-    low_q, high_q, final_q = paper_drive_from_rest(dynamics)
+    drive = paper_drive_from_rest(dynamics)
+    span = drive['high'] - drive['low']
     add('drive 2.5 sin(2 pi t) N m from rest', 'drives the mechanism through its cycle',
-        f'crank range [{math.degrees(low_q):.1f}, {math.degrees(high_q):.1f}] deg in 20 s, net '
-        f'{(final_q / (2 * math.pi)):+.2f} turns', (high_q - low_q) >= 2.0 * math.pi,
-        f'2.5 N m is below the {report["torque_nm"]["gravity"]["peak"]:.2f} N m gravity peak: '
-        'the crank can only go over by swinging up at the drive frequency, not turn steadily',
+        f'crank range [{math.degrees(drive["low"]):+.1f}, {math.degrees(drive["high"]):+.1f}] deg '
+        f'in {drive["duration_s"]:g} s (reached at {drive["t_low"]:.2f} / {drive["t_high"]:.2f} s), '
+        f'span {math.degrees(span):.1f} deg, net {drive["final"] / (2 * math.pi):+.2f} turns',
+        span >= 2.0 * math.pi,
+        f'RK4 {drive["dt_s"] * 1e3:g} ms with the torque at every stage; step-halving error '
+        f'estimate {drive["error_estimate_early_rad"]:.1e} rad over the first '
+        f'{WELL_CONDITIONED_S:g} s, {drive["error_estimate_rad"]:.1e} rad over the run (the '
+        'driven swing is sensitive to initial conditions, so the final angle is known less '
+        f'well than the range); 2.5 N m is below the {report["torque_nm"]["gravity"]["peak"]:.2f} '
+        'N m gravity peak: the crank can only go over by swinging up',
         status=MASS_DEPENDENT)
     drift = energy_drift(dynamics)
     add('energy conservation', '0.023 J per cycle', f'{drift["per_cycle_j"]:.2e} J per cycle '

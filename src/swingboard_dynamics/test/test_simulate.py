@@ -1,4 +1,5 @@
-"""The compiled (numba) RK4 engine integrates the same model as the Python Plant."""
+"""The compiled (numba) RK4 engine integrates the same model as the Python Plant (the drive's
+zero-order hold: Plant.step holds the torque over the step)."""
 
 import math
 
@@ -16,8 +17,10 @@ def dynamics():
 
 def test_numba_engine_matches_python_engine_and_plant(dynamics):
     steps = 3000
-    fast = simulate(dynamics, 0.5, 0.3, 1e-3, steps, 'sine', 3.0, 0.4, engine='numba')
-    slow = simulate(dynamics, 0.5, 0.3, 1e-3, steps, 'sine', 3.0, 0.4, engine='python')
+    fast = simulate(dynamics, 0.5, 0.3, 1e-3, steps, 'sine', 3.0, 0.4, engine='numba',
+                    input_mode='zero_order_hold')
+    slow = simulate(dynamics, 0.5, 0.3, 1e-3, steps, 'sine', 3.0, 0.4, engine='python',
+                    input_mode='zero_order_hold')
     assert fast['engine'] == 'numba' and slow['engine'] == 'python'
     for key in ('t', 'q', 'qd', 'qdd', 'torque', 'energy'):
         assert np.allclose(fast[key], slow[key], rtol=1e-12, atol=1e-12), key
