@@ -56,7 +56,7 @@ if ! stamp_ok lock "$lock_hash"; then
   say "installing pinned dependencies (requirements.lock)"
   "$VPY" -m pip install --quiet -r requirements.lock
   stamp_set lock "$lock_hash"
-  rm -f "$STAMPS/msgs" "$STAMPS"/pkg-*   # a new ROS prefix: rebuild ours
+  rm -f "$STAMPS/msgs" "$STAMPS/tf2-msgs" "$STAMPS"/pkg-*   # a new ROS prefix: rebuild ours
 fi
 export PATH="$VENV/bin:$PATH"
 if ! command -v cmake >/dev/null 2>&1 || ! command -v ninja >/dev/null 2>&1; then
@@ -96,6 +96,21 @@ if ! stamp_ok msgs "$msgs_hash" || [ ! -d "$VENV/share/swingboard_msgs" ]; then
   stamp_set msgs "$msgs_hash"
 fi
 
+# 5b. tf2_msgs (for /tf): the PyPI wheels have none; build the TFMessage-only stand-in of vendor/.
+tf2_hash="$(tree_hash vendor/tf2_msgs)"
+if ! stamp_ok tf2-msgs "$tf2_hash" || [ ! -d "$VENV/share/tf2_msgs" ]; then
+  say "building tf2_msgs (TFMessage; the wheels lack it)"; mkdir -p "$BUILD"
+  cmake -S vendor/tf2_msgs -B "$BUILD/tf2_msgs" -G Ninja \
+    -DCMAKE_INSTALL_PREFIX="$VENV" -DPython3_EXECUTABLE="$VPY" -DBUILD_TESTING=OFF \
+    -DCMAKE_BUILD_TYPE=Release >"$BUILD/tf2_msgs.log" 2>&1 \
+    || { cat "$BUILD/tf2_msgs.log" >&2; die "configuring tf2_msgs failed (log above)"; }
+  cmake --build "$BUILD/tf2_msgs" >>"$BUILD/tf2_msgs.log" 2>&1 \
+    || { tail -40 "$BUILD/tf2_msgs.log" >&2; die "building tf2_msgs failed (log: $BUILD/tf2_msgs.log)"; }
+  cmake --install "$BUILD/tf2_msgs" >>"$BUILD/tf2_msgs.log" 2>&1 || die "installing tf2_msgs failed"
+  "$VPY" -c 'import tf2_msgs.msg' || die "tf2_msgs built but does not import"
+  stamp_set tf2-msgs "$tf2_hash"
+fi
+
 # 6. The ament_python packages, non-editable (pip -e would skip data_files).
 for setup_py in src/*/setup.py; do
   pkg_dir="$(dirname "$setup_py")"; pkg="$(basename "$pkg_dir")"
@@ -109,3 +124,18 @@ for setup_py in src/*/setup.py; do
     stamp_set "pkg-$pkg" "$h"
   fi
 done
+
+# 7. A browser for the panel's browser test: Debian's chromium and chromedriver, when missing.
+if ! command -v chromium >/dev/null 2>&1 || ! command -v chromedriver >/dev/null 2>&1; then
+  if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then
+    say "installing chromium and chromium-driver (apt-get) for the browser tests"
+    mkdir -p "$BUILD"
+    if ! apt-cache show chromium-driver >/dev/null 2>&1; then
+      apt-get update >"$BUILD/apt-browser.log" 2>&1 || say "warning: apt-get update failed (log: $BUILD/apt-browser.log)"
+    fi
+    DEBIAN_FRONTEND=noninteractive apt-get install -y chromium chromium-driver >>"$BUILD/apt-browser.log" 2>&1 \
+      || say "warning: chromium could not be installed (log: $BUILD/apt-browser.log): the browser tests will fail"
+  else
+    say "warning: chromium/chromedriver missing and not root: install them (apt-get install chromium chromium-driver) for the browser tests"
+  fi
+fi
