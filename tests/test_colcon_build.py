@@ -14,6 +14,7 @@ EXECUTABLES = {
     "swingboard_recorder": ["recorder", "swingboard-replay", "swingboard-report"],
     "swingboard_dynamics": ["swingboard-analyze"],
     "swingboard_bringup": ["swingboard", "swingboard-session"],
+    "swingboard_view": ["linkage_state_publisher", "foxglove_bridge", "swingboard-description"],
 }
 
 

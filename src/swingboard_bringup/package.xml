@@ -18,6 +18,7 @@
   <exec_depend>swingboard_controller</exec_depend>
   <exec_depend>swingboard_driver</exec_depend>
   <exec_depend>swingboard_recorder</exec_depend>
+  <exec_depend>swingboard_view</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
 
   <test_depend>python3-pytest</test_depend>

@@ -32,9 +32,10 @@ from .processes import ProcessSet
 from .ros_client import RosClient, ServiceError
 
 START_ORDER = [names.RECORDER, names.SAFETY_MONITOR, names.DRIVER, names.CONTROLLER,
-               names.TRAJECTORY_GENERATOR]
-STOP_ORDER = [names.TRAJECTORY_GENERATOR, names.CONTROLLER, names.DRIVER, names.SAFETY_MONITOR,
-              names.RECORDER]
+               names.TRAJECTORY_GENERATOR, names.LINKAGE_STATE_PUBLISHER]
+STOP_ORDER = [names.FOXGLOVE_BRIDGE, names.LINKAGE_STATE_PUBLISHER, names.TRAJECTORY_GENERATOR,
+              names.CONTROLLER, names.DRIVER, names.SAFETY_MONITOR, names.RECORDER]
+OPTIONAL_NODES = [names.FOXGLOVE_BRIDGE]   # --live-view
 
 
 class BringupError(RuntimeError):
@@ -59,6 +60,8 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--timeout", type=float, default=0.0,
                         help="abort the session after S seconds (default: estimated length x 3 + 60 s)")
     parser.add_argument("--no-report", action="store_true", help="skip the session report")
+    parser.add_argument("--live-view", action="store_true",
+                        help="also start foxglove_bridge: the bed live in Foxglove (ws://127.0.0.1:8765)")
     return parser
 
 
@@ -71,8 +74,9 @@ def _overrides(entries: list[str]) -> dict[str, list[str]]:
     result: dict[str, list[str]] = {}
     for entry in entries:
         node, sep, assignment = entry.partition(":")
-        if not sep or ":=" not in assignment or node not in START_ORDER:
-            raise BringupError(f"--set {entry!r}: expected NODE:NAME:=VALUE with NODE one of {', '.join(START_ORDER)}")
+        if not sep or ":=" not in assignment or node not in START_ORDER + OPTIONAL_NODES:
+            raise BringupError(f"--set {entry!r}: expected NODE:NAME:=VALUE with NODE one of "
+                               f"{', '.join(START_ORDER + OPTIONAL_NODES)}")
         result.setdefault(node, []).append(assignment)
     return result
 
@@ -99,6 +103,7 @@ class Session:
         self.latest: dict = {}
         self.tracking_errors: list[float] = []
         self.interrupted = False
+        self.nodes = START_ORDER + ([names.FOXGLOVE_BRIDGE] if getattr(args, "live_view", False) else [])
 
     # --- bring-up -------------------------------------------------------------------------
     def start_nodes(self, config_dir: pathlib.Path) -> None:
@@ -112,7 +117,7 @@ class Session:
         }
         # The simulated bed runs on a shared computer: its timing tolerances (config/sim_timing.yaml).
         timing = [str(config_dir / "sim_timing.yaml")] if backend != "socketcan" else []
-        for node in START_ORDER:
+        for node in self.nodes:
             argv = node_argv(node, config_dir, timing + self.args.params_file,
                              defaults.get(node, []) + overrides.get(node, []))
             self.processes.start(node, argv)
@@ -132,10 +137,10 @@ class Session:
             self._check_alive()
             nodes = {name for name, _ in self.client.node.get_node_names_and_namespaces()}
             services = {name for name, _ in self.client.node.get_service_names_and_types()}
-            if set(START_ORDER) <= nodes and needed_services <= services:
+            if set(self.nodes) <= nodes and needed_services <= services:
                 return
             self.client.spin_for(0.2)
-        missing = set(START_ORDER) - {name for name, _ in self.client.node.get_node_names_and_namespaces()}
+        missing = set(self.nodes) - {name for name, _ in self.client.node.get_node_names_and_namespaces()}
         raise BringupError(f"nodes not ready within {timeout_sec:g} s: {', '.join(sorted(missing)) or 'services'}")
 
     def driver_transition(self, transition_id: int, label: str) -> None:

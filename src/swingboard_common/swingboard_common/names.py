@@ -12,6 +12,8 @@ CONTROLLER = "controller"
 SAFETY_MONITOR = "safety_monitor"
 DRIVER = "driver"
 RECORDER = "recorder"
+LINKAGE_STATE_PUBLISHER = "linkage_state_publisher"  # URDF + TF of the linkage (swingboard_view)
+FOXGLOVE_BRIDGE = "foxglove_bridge"                  # Foxglove WebSocket server (swingboard_view)
 
 # Topics.
 SETPOINT = NAMESPACE + "/setpoint"                  # swingboard_msgs/TherapySetpoint, 1 kHz
@@ -24,6 +26,8 @@ SAFETY_STATUS = NAMESPACE + "/safety_status"        # swingboard_msgs/SafetyStat
 SESSION_STATUS = NAMESPACE + "/session_status"      # swingboard_msgs/SessionStatus, 10 Hz
 HAND_SWITCH = NAMESPACE + "/hand_switch"            # std_msgs/Bool, true = patient pressed STOP
 EVENTS = NAMESPACE + "/events"                      # std_msgs/String, human-readable events
+TF = "/tf"                                          # tf2_msgs/TFMessage, every link of the linkage
+ROBOT_DESCRIPTION = "/robot_description"            # std_msgs/String (URDF), latched
 DIAGNOSTICS = "/diagnostics"                        # diagnostic_msgs/DiagnosticArray
 PARAMETER_EVENTS = "/parameter_events"              # rcl_interfaces/ParameterEvent (every node)
 ROSOUT = "/rosout"                                  # rcl_interfaces/Log (every node)
