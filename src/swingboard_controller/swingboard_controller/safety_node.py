@@ -6,10 +6,11 @@ hand switch and the session status; serves the emergency stop and the reset; pub
 or latch changes, ``/diagnostics`` (one status per check) and ``/swingboard/events``.
 Parameters: docs/safety.md and config/safety_monitor.yaml.
 
-The three 1 kHz inputs are taken by an intake thread from subscriptions on a second node that no
-executor spins (every ``intake_period``, all queued messages, in order): rclpy's executor costs
-about twice as much CPU per message. Everything else runs in the executor; one lock serialises
-both threads' use of the monitor.
+The three 1 kHz inputs are taken by an intake thread (every ``intake_period``, all queued messages,
+in order): rclpy's executor costs about twice as much CPU per message. Their subscriptions are
+this node's own (``ros2 node info /safety_monitor`` lists them) in a
+:class:`~swingboard_common.intake.TakenByThread` callback group, which no executor runs.
+Everything else runs in the executor; one lock serialises both threads' use of the monitor.
 """
 from __future__ import annotations
 
@@ -24,6 +25,7 @@ from std_msgs.msg import Bool, String
 
 from swingboard_common import names, qos
 from swingboard_common.entry import run_node
+from swingboard_common.intake import TakenByThread, taken_by_thread
 from swingboard_common.parameters import ParameterSpec, declare_parameters
 from swingboard_controller.safety_checks import LEVEL_OK, LEVEL_STOP, LEVEL_WARN
 from swingboard_controller.safety_monitor import (LIMIT_DEFINITIONS, LIMITS_BY_NAME, BoardSample, SafetyLimits,
@@ -116,10 +118,10 @@ class SafetyMonitorNode(Node):
         self._published = None  # (level, category, latched) last published
         self._lock = threading.RLock()
 
-        # The 1 kHz inputs: on a node no executor spins; the intake thread takes their messages.
-        self._intake = Node(f"{names.SAFETY_MONITOR}_intake", context=self.context,
-                            start_parameter_services=False, enable_rosout=False)
-        self._inputs = [(self._intake.create_subscription(kind, topic, _taken_by_the_intake_thread, qos.CONTROL),
+        # The 1 kHz inputs: no executor runs them; the intake thread takes their messages.
+        intake = TakenByThread()
+        self._inputs = [(self.create_subscription(kind, topic, taken_by_thread, qos.CONTROL,
+                                                  callback_group=intake),
                          handler) for kind, topic, handler in (
             (BoardState, names.BOARD_STATE, self._on_board_state),
             (TherapySetpoint, names.SETPOINT, self._on_setpoint),
@@ -140,7 +142,6 @@ class SafetyMonitorNode(Node):
         self._stop_intake.set()
         if self._intake_thread.is_alive():
             self._intake_thread.join(timeout=2.0)
-        self._intake.destroy_node()
         super().destroy_node()
 
     def _take_loop(self, period: float) -> None:
@@ -275,10 +276,6 @@ class SafetyMonitorNode(Node):
                              KeyValue(key="latched", value=str(latched))]
             array.status.append(status)
         return array
-
-
-def _taken_by_the_intake_thread(message) -> None:
-    """Callback of the intake subscriptions, which no executor runs."""
 
 
 def main(args=None) -> int:
