@@ -14,6 +14,7 @@ trajectory_generator:
     require_safety_ok: true
     presets_directory: ""         # "" = $SWINGBOARD_ROOT/config/presets
     preset: ""
+    course_id: ""                 # patient/course id (no personal data); swingboard-session --course-id
     profile: head
     flexion_deg: 20.0
     extension_deg: 22.0

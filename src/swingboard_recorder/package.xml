@@ -19,6 +19,7 @@
   <!-- mcap, mcap-ros2-support, zstandard and lz4 come from PyPI (requirements.lock). -->
 
   <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-jsonschema</test_depend>   <!-- summary.json schema tests; PyPI jsonschema in requirements.lock -->
 
   <export>
     <build_type>ament_python</build_type>

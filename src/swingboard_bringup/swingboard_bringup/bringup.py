@@ -12,9 +12,11 @@ from __future__ import annotations
 
 import argparse
 import datetime
+import json
 import math
 import os
 import pathlib
+import re
 import signal
 import subprocess
 import sys
@@ -59,10 +61,19 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--runs-dir", type=pathlib.Path, help="where run directories go (default <repo>/runs)")
     parser.add_argument("--timeout", type=float, default=0.0,
                         help="abort the session after S seconds (default: estimated length x 3 + 60 s)")
+    parser.add_argument("--course-id", type=_course_id, default=None,
+                        help="patient/course id (letters, digits, . _ -; no personal data): recorded with the "
+                             "session; swingboard-report --course DIR groups sessions by it")
     parser.add_argument("--no-report", action="store_true", help="skip the session report")
     parser.add_argument("--live-view", action="store_true",
                         help="also start foxglove_bridge: the bed live in Foxglove (ws://127.0.0.1:8765)")
     return parser
+
+
+def _course_id(text: str) -> str:
+    if not re.fullmatch(r"[A-Za-z0-9._-]{1,64}", text):
+        raise argparse.ArgumentTypeError(f"{text!r}: use 1-64 letters, digits, '.', '_' or '-'")
+    return text
 
 
 def _repo_root() -> pathlib.Path:
@@ -113,7 +124,8 @@ class Session:
             names.RECORDER: [f"output_directory:={self.run_dir.parent}", f"session_id:={self.run_dir.name}"],
             names.DRIVER: [f"backend:={backend}"],
             names.TRAJECTORY_GENERATOR: ([f"profile:={self.args.profile}"] if self.args.profile else [])
-            + [f"cycles:={self.args.cycles}"],
+            + [f"cycles:={self.args.cycles}"]
+            + ([f"course_id:={json.dumps(self.args.course_id)}"] if getattr(self.args, "course_id", None) else []),
         }
         # The simulated bed runs on a shared computer: its timing tolerances (config/sim_timing.yaml).
         timing = [str(config_dir / "sim_timing.yaml")] if backend != "socketcan" else []

@@ -79,3 +79,14 @@ def test_unreachable_service_is_one_clear_line(ros_env):
                              "session", "pause"], env=ros_env, capture_output=True, text=True, timeout=60)
     assert result.returncode == 1
     assert "not available" in result.stderr and "Traceback" not in result.stderr
+
+
+def test_session_course_id_is_an_id_not_free_text(capsys):
+    from swingboard_bringup import bringup
+
+    assert bringup.parse_args(["--course-id", "p042-knee.1"]).course_id == "p042-knee.1"
+    assert bringup.parse_args([]).course_id is None
+    for bad in ("Jane Doe", "", "a/b", "x" * 65):
+        with pytest.raises(SystemExit):
+            bringup.parse_args(["--course-id", bad])
+        assert "--course-id" in capsys.readouterr().err

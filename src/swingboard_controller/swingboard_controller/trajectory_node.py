@@ -44,6 +44,8 @@ NODE_SPECS = (
                   "$SWINGBOARD_ROOT/config/presets", read_only=True),
     ParameterSpec("preset", "", "load a therapist preset (file name in presets_directory, without .yaml, "
                   "or a path); refused while a session runs; empty = none"),
+    ParameterSpec("course_id", "", "patient/course id the user chooses (no personal data): recorded with "
+                  "the session, swingboard-report --course groups sessions by it; empty = none", read_only=True),
 )
 
 

@@ -19,7 +19,7 @@ def test_report_summarizes_the_session(session_bag, tmp_path, capsys):
     assert [c["cycle"] for c in summary["cycles"]] == [1, 2, 3]
     for cycle in summary["cycles"]:
         assert cycle["flexion_deg"] == pytest.approx(math.degrees(0.4), abs=0.5)
-        assert cycle["extension_deg"] == pytest.approx(-math.degrees(0.4), abs=0.5)
+        assert cycle["extension_deg"] == pytest.approx(math.degrees(0.4), abs=0.5)   # magnitude
     # synthetic swing: |v_E| = 0.5 * A * omega, |a_E| = 0.5 * A * omega^2 at their peaks
     omega = math.pi
     assert summary["board_point"]["speed"]["peak"] == pytest.approx(0.5 * 0.4 * omega, rel=0.01)
@@ -38,7 +38,9 @@ def test_report_summarizes_the_session(session_bag, tmp_path, capsys):
     for name in report.PLOTS + ("index.html", "summary.txt", "summary.json"):
         assert (out / name).stat().st_size > 1000 or name.endswith(".txt"), name
     page = (out / "index.html").read_text()
-    assert all(f'src="{name}"' in page for name in report.PLOTS) and "cycles: 3" in page
+    assert page.count('src="data:image/png;base64,') == len(report.PLOTS)   # embedded: one file
+    assert summary["outcome"]["line"] in page and summary["outcome"]["status"] == "stopped"
+    assert summary["outcome"]["triggered_by"] == "the patient (hand switch)" and summary["outcome"]["cycle"] == 3
 
 
 def _truncate(path, fraction):
