@@ -50,26 +50,6 @@ VPY="$VENV/bin/python"
 command -v cc >/dev/null 2>&1 || command -v gcc >/dev/null 2>&1 || die "no C compiler found: install gcc and g++ (apt-get install build-essential)."
 command -v c++ >/dev/null 2>&1 || command -v g++ >/dev/null 2>&1 || die "no C++ compiler found: install g++ (apt-get install g++)."
 
-# 2b. A headless browser for the tests that render pages (the session report and course page,
-# the therapist panel): Debian's chromium and chromium-driver, installed with apt-get when missing.
-# Set SWINGBOARD_NO_BROWSER=1 to skip (those tests then skip, saying why).
-if ! command -v chromium >/dev/null 2>&1 || ! command -v chromedriver >/dev/null 2>&1; then
-  if [ "${SWINGBOARD_NO_BROWSER:-0}" = 1 ]; then
-    say "no chromium/chromedriver (SWINGBOARD_NO_BROWSER=1): the browser tests will skip"
-  elif [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then
-    say "installing chromium and chromium-driver (apt-get)"
-    mkdir -p "$STAMPS"
-    export DEBIAN_FRONTEND=noninteractive
-    if ! apt-get install -y -q --no-install-recommends chromium chromium-driver >"$STAMPS/apt-browser.log" 2>&1; then
-      apt-get update -q >>"$STAMPS/apt-browser.log" 2>&1 || true
-      apt-get install -y -q --no-install-recommends chromium chromium-driver >>"$STAMPS/apt-browser.log" 2>&1 \
-        || { tail -20 "$STAMPS/apt-browser.log" >&2; die "installing chromium and chromium-driver failed (log above)"; }
-    fi
-  else
-    say "warning: chromium/chromedriver missing and apt-get cannot run as root here: install the Debian packages chromium and chromium-driver; the browser tests skip until then"
-  fi
-fi
-
 # 3. Pinned dependencies.
 lock_hash="$(sha256sum requirements.lock | cut -c1-64)"
 if ! stamp_ok lock "$lock_hash"; then
@@ -145,7 +125,8 @@ for setup_py in src/*/setup.py; do
   fi
 done
 
-# 7. A browser for the panel's browser test: Debian's chromium and chromedriver, when missing.
+# 7. A browser for the browser tests (therapist panel, session report and course page): Debian's
+# chromium and chromedriver, when missing.
 if ! command -v chromium >/dev/null 2>&1 || ! command -v chromedriver >/dev/null 2>&1; then
   if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then
     say "installing chromium and chromium-driver (apt-get) for the browser tests"

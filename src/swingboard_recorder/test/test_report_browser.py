@@ -3,7 +3,7 @@
 Each page is opened from disk (file://, no server, no network) and rendered to a PNG and to an
 A4 PDF. The PNGs are kept for people to look at in ``build/report-screenshots/`` of the repo
 (or ``$SWINGBOARD_SCREENSHOT_DIR``). scripts/setup.sh installs chromium and chromium-driver; where
-they are missing (no root, SWINGBOARD_NO_BROWSER=1) these tests skip, saying so.
+they are missing (setup not run as root) these tests skip, saying so.
 """
 from __future__ import annotations
 
