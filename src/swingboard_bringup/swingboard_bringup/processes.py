@@ -3,6 +3,10 @@
 No rclpy here: this is process bookkeeping. A process is asked to stop with SIGINT (rclpy nodes
 then shut down cleanly, the recorder closes its bag), then SIGTERM, then SIGKILL, each after a
 grace period; nothing but the PIDs this module started is ever signalled.
+
+Every node is told its supervisor's PID (``SWINGBOARD_SUPERVISOR_PID``): with the parent-death
+signal armed in ``swingboard_common.entry`` a node ends when the process that started it dies,
+however it dies (SIGKILL included), so the bed never runs unsupervised.
 """
 from __future__ import annotations
 
@@ -52,7 +56,8 @@ class ProcessSet:
         try:
             # Own session: a Ctrl-C in the terminal reaches only the bring-up, which then stops
             # the nodes in order instead of all of them at once.
-            node.process = subprocess.Popen(argv, env=self.env, stdout=log, stderr=subprocess.STDOUT,
+            env = dict(self.env, SWINGBOARD_SUPERVISOR_PID=str(os.getpid()))
+            node.process = subprocess.Popen(argv, env=env, stdout=log, stderr=subprocess.STDOUT,
                                             stdin=subprocess.DEVNULL, start_new_session=True)
         finally:
             log.close()

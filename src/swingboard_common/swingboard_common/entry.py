@@ -6,11 +6,22 @@ behaviour), or with an error from the executor once the signal has already shut 
 be built (bad parameters, bad config file) exits 1 with one line saying why; an error while
 spinning on a live context is a bug and exits 1 with its traceback, in the node's log.
 The node is destroyed before the context is shut down.
+
+Supervision (:func:`supervise`, called first): a node never outlives its supervisor. On Linux the
+process asks for SIGTERM when its parent dies (``prctl(PR_SET_PDEATHSIG)``), so a SIGKILL of
+``swingboard-session`` ends every node through its normal shutdown path (the driver stops the
+crank and disables the drive); a supervisor that exported ``SWINGBOARD_SUPERVISOR_PID`` and is
+already gone when the node starts makes the node exit at once. SIGHUP (a closed terminal, a dead
+session leader) is handled like SIGTERM.
 """
 from __future__ import annotations
 
+import ctypes
+import os
 import pathlib
+import signal
 import sys
+import threading
 import time
 import traceback
 from typing import Callable
@@ -36,6 +47,10 @@ def run_node(make_node: Callable[[], "rclpy.node.Node"], args=None, threads: int
     int
         Process exit code: 0 on a normal shutdown, 1 if the node failed to start or crashed.
     """
+    if not supervise():
+        print(f"{_program_name()}: error: supervisor {os.environ.get(SUPERVISOR_ENV)} is gone; not starting",
+              file=sys.stderr)
+        return 1
     rclpy.init(args=sys.argv if args is None else args)
     node = None
     code = 0
@@ -62,6 +77,51 @@ def run_node(make_node: Callable[[], "rclpy.node.Node"], args=None, threads: int
         if rclpy.ok():
             rclpy.shutdown()
     return code
+
+
+SUPERVISOR_ENV = "SWINGBOARD_SUPERVISOR_PID"
+_PR_SET_PDEATHSIG = 1
+
+
+def supervise() -> bool:
+    """Tie this process to its supervisor: SIGTERM on parent death, SIGHUP handled as SIGTERM.
+
+    Returns
+    -------
+    bool
+        False if the supervisor named by ``SWINGBOARD_SUPERVISOR_PID`` is no longer this
+        process's parent (it died before the parent-death signal was armed): do not start.
+    """
+    if sys.platform.startswith("linux"):
+        try:
+            libc = ctypes.CDLL(None, use_errno=True)
+            if libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0) != 0:
+                print(f"{_program_name()}: warning: prctl(PR_SET_PDEATHSIG) failed "
+                      f"(errno {ctypes.get_errno()})", file=sys.stderr)
+        except (OSError, AttributeError) as error:
+            print(f"{_program_name()}: warning: no parent-death signal: {error}", file=sys.stderr)
+    expected = os.environ.get(SUPERVISOR_ENV, "")
+    if expected.isdigit() and os.getppid() != int(expected):
+        return False
+    _forward_sighup()
+    return True
+
+
+def _forward_sighup() -> None:
+    """SIGHUP becomes SIGTERM (which rclpy's own handler turns into a clean shutdown).
+
+    SIGHUP is blocked in this thread (and so in every thread started later: rclpy's, DDS's) and
+    taken by one waiting thread, so it is acted on at once whatever the executor is doing.
+    """
+    if threading.current_thread() is not threading.main_thread() or not hasattr(signal, "sigwait"):
+        return
+    signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGHUP})
+
+    def wait_for_hangup():
+        signal.sigwait({signal.SIGHUP})
+        os.kill(os.getpid(), signal.SIGTERM)
+
+    threading.Thread(target=wait_for_hangup, name="sighup", daemon=True).start()
 
 
 def _shutting_down(grace_sec: float = 0.5) -> bool:

@@ -214,6 +214,22 @@ class DriverNode(LifecycleNode):
         self._release()
         return TransitionCallbackReturn.SUCCESS
 
+    def _LifecycleNodeMixin__on_change_state(self, request, response):
+        """``~/change_state``: an invalid request (a transition not registered in the current
+        state, an unknown id) is answered ``success=False`` and logged; it never ends the driver.
+        """
+        try:
+            return super()._LifecycleNodeMixin__on_change_state(request, response)
+        except Exception as error:  # rclpy raises RCLError "Transition is not registered"
+            state = self._state_machine.current_state[1]
+            text = (f"change_state refused: transition id {request.transition.id}"
+                    f"{' label ' + repr(request.transition.label) if request.transition.label else ''}"
+                    f" is not valid in state {state!r} ({str(error).splitlines()[0] if str(error) else type(error).__name__})")
+            self.get_logger().error(text)
+            self._event(f"driver: {text}")
+            response.success = False
+            return response
+
     def destroy_node(self):
         self._stop_motion()                  # a process ending on SIGINT/SIGTERM stops the crank first
         self._release()
@@ -230,6 +246,7 @@ class DriverNode(LifecycleNode):
         while time.monotonic() < deadline:
             output = self._master.last_output
             if output is not None and output.drive_state not in POWERED:
+                self.get_logger().info(f"torque off: drive {output.drive_state.name}")
                 return
             time.sleep(0.005)
         self.get_logger().error("the drive did not leave Operation enabled / Quick stop in time")
