@@ -30,6 +30,7 @@ from swingboard_msgs.msg import ControllerState, SafetyStatus, SessionStatus
 from swingboard_msgs.srv import Command
 
 from .cli import format_status
+from .params_check import ParamsFileError, check_session_inputs
 from .processes import ProcessSet
 from .ros_client import RosClient, ServiceError
 
@@ -122,7 +123,7 @@ class Session:
         backend = "socketcan" if self.args.hardware else self.args.backend
         defaults = {
             names.RECORDER: [f"output_directory:={self.run_dir.parent}", f"session_id:={self.run_dir.name}"],
-            names.DRIVER: [f"backend:={backend}"],
+            names.DRIVER: [f"backend:={backend}", f"run_directory:={self.run_dir}"],
             names.TRAJECTORY_GENERATOR: ([f"profile:={self.args.profile}"] if self.args.profile else [])
             + [f"cycles:={self.args.cycles}"]
             + ([f"course_id:={json.dumps(self.args.course_id)}"] if getattr(self.args, "course_id", None) else []),
@@ -307,6 +308,11 @@ def parse_args(argv=None):
 
 def main(argv=None) -> int:
     args = parse_args(argv)
+    try:  # before anything starts: a typo in a params file must not run the bed on a default
+        check_session_inputs(args.params_file, args.set)
+    except ParamsFileError as error:
+        print(f"swingboard-session: error: {error}", file=sys.stderr)
+        return 2
     root = _repo_root()
     config_dir = args.config_dir or root / "config"
     runs_dir = args.runs_dir or root / "runs"

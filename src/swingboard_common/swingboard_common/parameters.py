@@ -2,11 +2,15 @@
 
 Each :class:`ParameterSpec` becomes a ROS parameter whose descriptor carries its units and meaning
 (``description``), its range (``FloatingPointRange``/``IntegerRange``, enforced by rclpy itself with
-a reason naming the limit) and ``read_only``. Choices and cross-parameter rules are checked by
-:func:`validate_choices` from the node's on-set-parameters callback.
+a reason naming the limit) and ``read_only``. Every node's on-set-parameters callback calls
+:func:`validate_parameters` first: it refuses what rclpy lets through (a parameter named ``''``,
+which rclpy creates although undeclared parameters are off; a value up to a relative 1e-6
+beyond a range's end, which rclpy's ``math.isclose`` edge test accepts; NaN/inf) and a string
+outside its spec's choices. Cross-parameter rules stay with the node.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any, Iterable, Mapping
 
@@ -70,12 +74,46 @@ def declare_parameters(node, specs: Iterable[ParameterSpec]) -> dict[str, Any]:
     return values
 
 
-def validate_choices(specs: Mapping[str, ParameterSpec], parameters) -> SetParametersResult:
-    """Reject a string parameter whose value is not among its spec's choices, naming them."""
+def validate_parameters(specs: Mapping[str, ParameterSpec], parameters) -> SetParametersResult:
+    """Refuse a change rclpy would let through; one reason naming the parameter.
+
+    Parameters
+    ----------
+    specs : mapping of str to ParameterSpec
+        The node's specs by name (parameters without a spec are only checked for their name).
+    parameters : list of rclpy.parameter.Parameter
+        The change asked for (what an on-set-parameters callback receives).
+
+    Returns
+    -------
+    SetParametersResult
+        ``successful=False`` with the reason for the first refused parameter.
+    """
     for parameter in parameters:
-        spec = specs.get(parameter.name)
-        if spec is not None and spec.choices and parameter.value not in spec.choices:
+        name = parameter.name
+        if not isinstance(name, str) or not name.strip() or name != name.strip():
+            return SetParametersResult(successful=False,
+                                       reason=f"parameter name {name!r} is not valid (empty or padded)")
+        spec = specs.get(name)
+        if spec is None:
+            continue
+        value = parameter.value
+        if spec.choices and value not in spec.choices:
             return SetParametersResult(
-                successful=False,
-                reason=f"{parameter.name}={parameter.value!r} is not one of {', '.join(spec.choices)}")
+                successful=False, reason=f"{name}={value!r} is not one of {', '.join(spec.choices)}")
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            continue
+        if isinstance(value, float) and not math.isfinite(value):
+            return SetParametersResult(successful=False, reason=f"{name}={value!r} is not a finite number")
+        if spec.minimum is not None and value < spec.minimum:
+            return SetParametersResult(successful=False,
+                                       reason=f"{name}={value!r} is below its minimum {spec.minimum!r}")
+        if spec.maximum is not None and value > spec.maximum:
+            return SetParametersResult(successful=False,
+                                       reason=f"{name}={value!r} is above its maximum {spec.maximum!r}")
     return SetParametersResult(successful=True)
+
+
+def validate_choices(specs: Mapping[str, ParameterSpec], parameters) -> SetParametersResult:
+    """Former name of :func:`validate_parameters` (it checks names, ranges and choices)."""
+    return validate_parameters(specs, parameters)

@@ -235,6 +235,9 @@ class FiniteCheck:
         return self.result
 
 
+MAX_STAMP_AHEAD = 1.0   # s a header stamp may be ahead of the receiver's clock (same host, or /clock lag)
+
+
 class TimestampOrderCheck:
     """Header stamps of one input must not go backwards (equal stamps are accepted).
 
@@ -247,10 +250,18 @@ class TimestampOrderCheck:
         self.latest: float | None = None
         self.result = OK_NOT_EVALUATED
 
-    def update(self, stamp: float) -> CheckResult:
-        """Judge a header stamp (s). Returns STOP for a non-finite or earlier stamp."""
+    def update(self, stamp: float, reference: float | None = None,
+               max_ahead: float = MAX_STAMP_AHEAD) -> CheckResult:
+        """Judge a header stamp (s). Returns STOP for a non-finite or earlier stamp, and for one
+        more than ``max_ahead`` ahead of ``reference`` (the receiver's clock of the same time base
+        at reception, when known): such a stamp is rejected and not taken as the latest, so one
+        message from the future does not make every later, correct one look backwards.
+        """
         if not _finite(stamp):
             self.result = CheckResult(LEVEL_STOP, f"{self.label} stamp is {stamp}", stamp)
+        elif reference is not None and _finite(reference) and stamp - reference > max_ahead:
+            self.result = CheckResult(LEVEL_STOP, f"{self.label} stamp {stamp - reference:.3f} s in the future "
+                                      f"(bound {max_ahead:g} s): rejected", stamp, reference + max_ahead)
         elif self.latest is not None and stamp < self.latest:
             self.result = CheckResult(LEVEL_STOP, f"{self.label} stamp went back by "
                                       f"{self.latest - stamp:.6f} s", stamp, self.latest)

@@ -153,6 +153,7 @@ class BoardSample:
     drive_state: int = checks.DRIVE_STATE_OPERATION_ENABLED
     last_emcy_code: int = 0
     other_fields: dict[str, float] = field(default_factory=dict)  # only checked for being finite
+    received: float | None = None  # receiver's clock (the stamps' time base) at reception
 
 
 @dataclass(frozen=True)
@@ -165,6 +166,7 @@ class SetpointSample:
     crank_acceleration: float
     board_angle: float
     board_velocity: float = 0.0
+    received: float | None = None  # receiver's clock (the stamps' time base) at reception
 
 
 @dataclass(frozen=True)
@@ -175,6 +177,7 @@ class TorqueSample:
     torque: float
     feedforward_torque: float = 0.0
     feedback_torque: float = 0.0
+    received: float | None = None  # receiver's clock (the stamps' time base) at reception
 
 
 @dataclass(frozen=True)
@@ -308,7 +311,7 @@ class SafetyMonitor:
                   "measured_torque": sample.measured_torque, "commanded_torque": sample.commanded_torque,
                   **sample.other_fields}
         self._driver_checks(sample)
-        if self._plausible("board_state", fields, sample.stamp):
+        if self._plausible("board_state", fields, sample.stamp, sample.received):
             self._results["crank_angle_jump"] = self._angle_jump.update(sample.stamp, sample.crank_angle)
             self._results["crank_velocity_jump"] = self._velocity_jump.update(sample.stamp, sample.crank_velocity)
             self._results["crank_velocity_implausible"] = self._thresholds["crank_velocity_implausible"].update(
@@ -322,7 +325,7 @@ class SafetyMonitor:
         fields = {"stamp": sample.stamp, "crank_angle": sample.crank_angle, "crank_velocity": sample.crank_velocity,
                   "crank_acceleration": sample.crank_acceleration, "board_angle": sample.board_angle,
                   "board_velocity": sample.board_velocity}
-        if self._plausible("setpoint", fields, sample.stamp):
+        if self._plausible("setpoint", fields, sample.stamp, sample.received):
             self._setpoint = sample
             self._track(now)
         return self.evaluate(now)
@@ -332,7 +335,7 @@ class SafetyMonitor:
         self._watchdogs["torque_command"].feed(now)
         fields = {"stamp": sample.stamp, "torque": sample.torque, "feedforward_torque": sample.feedforward_torque,
                   "feedback_torque": sample.feedback_torque}
-        if self._plausible("torque_command", fields, sample.stamp):
+        if self._plausible("torque_command", fields, sample.stamp, sample.received):
             self._results["commanded_torque"] = self._thresholds["commanded_torque"].update(sample.torque, now)
         return self.evaluate(now)
 
@@ -486,12 +489,13 @@ class SafetyMonitor:
                 watchdog.excuse(last, now - last)
             self._event(f"monitor did not run for {now - last:.3f} s: not counted against the input watchdogs")
 
-    def _plausible(self, name: str, fields: dict[str, float], stamp: float) -> bool:
-        """Finite fields and stamps in order; False means the sample must not be used further."""
+    def _plausible(self, name: str, fields: dict[str, float], stamp: float, received: float | None = None) -> bool:
+        """Finite fields and stamps in order (and not from the future); False means the sample
+        must not be used further."""
         finite = self._results[name + "_not_finite"] = self._finite[name].update(fields)
         if finite.level != LEVEL_OK:
             return False
-        ordered = self._results[name + "_time_backwards"] = self._order[name].update(stamp)
+        ordered = self._results[name + "_time_backwards"] = self._order[name].update(stamp, received)
         return ordered.level == LEVEL_OK
 
     def _driver_checks(self, sample: BoardSample) -> None:

@@ -26,7 +26,7 @@ from std_msgs.msg import Bool, String
 from swingboard_common import names, qos
 from swingboard_common.entry import run_node
 from swingboard_common.intake import TakenByThread, taken_by_thread
-from swingboard_common.parameters import ParameterSpec, declare_parameters
+from swingboard_common.parameters import ParameterSpec, declare_parameters, validate_parameters
 from swingboard_controller.safety_checks import LEVEL_OK, LEVEL_STOP, LEVEL_WARN
 from swingboard_controller.safety_monitor import (LIMIT_DEFINITIONS, LIMITS_BY_NAME, BoardSample, SafetyLimits,
                                                   SafetyMonitor, SetpointSample, TorqueSample,
@@ -70,7 +70,7 @@ def _seconds(stamp) -> float:
     return stamp.sec + stamp.nanosec * 1e-9
 
 
-def board_sample(message: BoardState) -> BoardSample:
+def board_sample(message: BoardState, received: float | None = None) -> BoardSample:
     position, velocity, acceleration = (message.board_point_position, message.board_point_velocity,
                                         message.board_point_acceleration)
     return BoardSample(
@@ -82,18 +82,20 @@ def board_sample(message: BoardState) -> BoardSample:
                       "board_angle": message.board_angle, "board_point_position.x": position.x,
                       "board_point_position.y": position.y, "board_point_velocity.x": velocity.x,
                       "board_point_velocity.y": velocity.y, "board_point_acceleration.x": acceleration.x,
-                      "board_point_acceleration.y": acceleration.y})
+                      "board_point_acceleration.y": acceleration.y}, received=received)
 
 
-def setpoint_sample(message: TherapySetpoint) -> SetpointSample:
+def setpoint_sample(message: TherapySetpoint, received: float | None = None) -> SetpointSample:
     return SetpointSample(stamp=_seconds(message.header.stamp), crank_angle=message.crank_angle,
                           crank_velocity=message.crank_velocity, crank_acceleration=message.crank_acceleration,
-                          board_angle=message.board_angle, board_velocity=message.board_velocity)
+                          board_angle=message.board_angle, board_velocity=message.board_velocity,
+                          received=received)
 
 
-def torque_sample(message: TorqueCommand) -> TorqueSample:
+def torque_sample(message: TorqueCommand, received: float | None = None) -> TorqueSample:
     return TorqueSample(stamp=_seconds(message.header.stamp), torque=message.torque,
-                        feedforward_torque=message.feedforward_torque, feedback_torque=message.feedback_torque)
+                        feedforward_torque=message.feedforward_torque, feedback_torque=message.feedback_torque,
+                        received=received)
 
 
 class SafetyMonitorNode(Node):
@@ -106,6 +108,7 @@ class SafetyMonitorNode(Node):
         hard = declare_parameters(self, hard_limit_specs())
         hard_limits = validate_hard_limits({name[len("hard_"):]: value for name, value in hard.items()})
         values = declare_parameters(self, limit_specs(hard_limits))
+        self._specs = {spec.name: spec for spec in (*BASE_SPECS, *hard_limit_specs(), *limit_specs(hard_limits))}
         limits = SafetyLimits.defaults().replaced(values, hard_limits)
         self.monitor = SafetyMonitor(limits, *self._model(base), hard_limits=hard_limits,
                                      stall_threshold=3.0 / base["publish_rate"])
@@ -170,13 +173,16 @@ class SafetyMonitorNode(Node):
 
     # ------------------------------------------------------------- callbacks
     def _on_board_state(self, message: BoardState) -> None:
-        self._guarded("board state", lambda now: self.monitor.board_state(board_sample(message), now))
+        self._guarded("board state",
+                      lambda now: self.monitor.board_state(board_sample(message, self._stamp_now()), now))
 
     def _on_setpoint(self, message: TherapySetpoint) -> None:
-        self._guarded("setpoint", lambda now: self.monitor.setpoint(setpoint_sample(message), now))
+        self._guarded("setpoint",
+                      lambda now: self.monitor.setpoint(setpoint_sample(message, self._stamp_now()), now))
 
     def _on_torque_command(self, message: TorqueCommand) -> None:
-        self._guarded("torque command", lambda now: self.monitor.torque_command(torque_sample(message), now))
+        self._guarded("torque command",
+                      lambda now: self.monitor.torque_command(torque_sample(message, self._stamp_now()), now))
 
     def _on_hand_switch(self, message: Bool) -> None:
         self._guarded("hand switch", lambda now: self.monitor.hand_switch(bool(message.data), now))
@@ -199,7 +205,14 @@ class SafetyMonitorNode(Node):
     def _on_status_timer(self) -> None:
         self._guarded("status timer", lambda now: self.monitor.evaluate(now), always_publish=True)
 
+    def _stamp_now(self) -> float:
+        """Now on the node's ROS clock (the time base of the inputs' header stamps), s."""
+        return self.get_clock().now().nanoseconds * 1e-9
+
     def _on_set_parameters(self, parameters) -> SetParametersResult:
+        checked = validate_parameters(self._specs, parameters)
+        if not checked.successful:
+            return checked
         changes = {p.name: p.value for p in parameters if p.name in LIMITS_BY_NAME}
         if not changes:
             return SetParametersResult(successful=True)

@@ -11,7 +11,9 @@ Conventions: angles in degrees only in names ending ``_deg``; the flexion end is
 from __future__ import annotations
 
 import math
+import os
 import pathlib
+import stat
 from dataclasses import dataclass, fields, replace
 
 import yaml
@@ -207,6 +209,50 @@ def check_value(name: str, value):
     return value
 
 
+PRESET_MAX_BYTES = 64 * 1024
+
+
+def read_preset_text(path: pathlib.Path, max_bytes: int = PRESET_MAX_BYTES) -> str:
+    """The text of a preset file: a regular file of at most ``max_bytes``, UTF-8; PresetError otherwise.
+
+    Opened without blocking (a FIFO or device never hangs the caller) and checked on the open
+    descriptor (no swap between check and read); a FIFO, device, directory or socket, a file
+    too large, or bytes that are not UTF-8 (a binary file) are refused with one line.
+    """
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0))
+    except OSError as error:
+        raise PresetError(f"cannot read preset {path}: {error.strerror}") from None
+    try:
+        info = os.fstat(fd)
+        if not stat.S_ISREG(info.st_mode):
+            raise PresetError(f"preset {path} is not a regular file ({_file_kind(info.st_mode)})")
+        if info.st_size > max_bytes:
+            raise PresetError(f"preset {path} is {info.st_size} bytes, more than the {max_bytes} a preset may have")
+        data = os.read(fd, max_bytes + 1)
+    except OSError as error:
+        raise PresetError(f"cannot read preset {path}: {error.strerror}") from None
+    finally:
+        os.close(fd)
+    if len(data) > max_bytes:
+        raise PresetError(f"preset {path} is more than the {max_bytes} bytes a preset may have")
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as error:
+        raise PresetError(f"preset {path} is not UTF-8 text (byte {error.start}): not a preset file") from None
+    if "\x00" in text:
+        raise PresetError(f"preset {path} contains NUL bytes: not a preset file")
+    return text
+
+
+def _file_kind(mode: int) -> str:
+    for test, kind in ((stat.S_ISFIFO, "a FIFO"), (stat.S_ISDIR, "a directory"), (stat.S_ISCHR, "a character device"),
+                       (stat.S_ISBLK, "a block device"), (stat.S_ISSOCK, "a socket")):
+        if test(mode):
+            return kind
+    return "not a regular file"
+
+
 def load_preset(path: str | pathlib.Path) -> dict[str, object]:
     """Read a therapist preset: a ROS params file for the trajectory_generator node.
 
@@ -215,9 +261,7 @@ def load_preset(path: str | pathlib.Path) -> dict[str, object]:
     """
     path = pathlib.Path(path)
     try:
-        document = yaml.safe_load(path.read_text())
-    except OSError as error:
-        raise PresetError(f"cannot read preset {path}: {error.strerror}") from None
+        document = yaml.safe_load(read_preset_text(path))
     except yaml.YAMLError as error:
         raise PresetError(f"preset {path} is not valid YAML: {str(error).splitlines()[0]}") from None
     try:

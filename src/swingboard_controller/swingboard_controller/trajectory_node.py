@@ -24,7 +24,7 @@ from std_msgs.msg import String
 
 from swingboard_common import names, qos
 from swingboard_common.entry import run_node
-from swingboard_common.parameters import ParameterSpec, declare_parameters
+from swingboard_common.parameters import ParameterSpec, declare_parameters, validate_parameters
 from swingboard_controller import session as sm
 from swingboard_controller.therapy_profiles import (PROFILES, READ_ONLY, SETTINGS, PresetError,
                                                     TherapySettings, for_profile, load_preset)
@@ -80,6 +80,7 @@ class TrajectoryGeneratorNode(Node):
         problem = self.session.check_settings(settings)
         if problem:
             self.get_logger().warning(f"the configured therapy cannot run (a start will be refused): {problem}")
+        self._specs = {spec.name: spec for spec in (*NODE_SPECS, *specs)}
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
         self._setpoint_publisher = self.create_publisher(TherapySetpoint, names.SETPOINT, qos.CONTROL)
@@ -139,6 +140,9 @@ class TrajectoryGeneratorNode(Node):
         return serve
 
     def _on_set_parameters(self, parameters) -> SetParametersResult:
+        checked = validate_parameters(self._specs, parameters)
+        if not checked.successful:
+            return checked
         changes = {p.name: p.value for p in parameters if p.name in SETTINGS}
         preset = next((p.value for p in parameters if p.name == "preset"), None)
         try:

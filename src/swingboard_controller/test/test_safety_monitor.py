@@ -382,3 +382,21 @@ def test_tracking_error_is_judged_only_while_the_drive_is_enabled(model):
     assert verdict.level == LEVEL_OK and bed.monitor.armed, verdict.describe()
     verdict = bed.cycle(setpoint={"board_angle": 0.3})
     assert verdict.level == LEVEL_STOP and 105 in codes(verdict)
+
+
+def test_a_torque_command_from_the_future_is_rejected_without_blocking_the_reset(model):
+    """One command stamped +1 h: STOP while it is the latest, then the next correct command
+    clears the cause and the reset succeeds (before: every later stamp looked backwards for an
+    hour and the reset was refused)."""
+    bed = Bed(model).armed()
+    future = bed.monitor.torque_command(TorqueSample(bed.t + 3600.0, 0.0, received=bed.t), bed.t)
+    assert future.level == LEVEL_STOP and 212 in codes(future, present=True)
+    assert "in the future" in next(f.text for f in future.faults if f.fault.code == 212)
+    for _ in range(3):
+        bed.board()
+        bed.setpoint()
+        verdict = bed.monitor.torque_command(TorqueSample(bed.t, 0.0, received=bed.t), bed.t)
+    assert 212 not in codes(verdict, present=True), verdict.describe()
+    ok, message = bed.monitor.reset("checked", bed.t)
+    assert ok, message
+    assert bed.monitor.evaluate(bed.t).level == LEVEL_OK

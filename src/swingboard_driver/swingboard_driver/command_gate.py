@@ -4,10 +4,12 @@ and only while a fresh SafetyStatus with level OK or WARN is present.
 Fresh means: received less than ``timeout`` ago (monotonic clock), its stamp less than
 ``timeout`` old (wall clock), and for the safety status its sequence number changed within the
 timeout (a monitor that repeats itself is dead). A dead safety monitor is a Category 0 stop.
+A TorqueCommand whose torque is not finite counts as one with ``torque_off``.
 ROS callbacks store plain tuples (atomic assignment); the cyclic thread evaluates them.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 from .master import INHIBIT_COMMAND_STALE, INHIBIT_SAFETY_NOT_OK, INHIBIT_TORQUE_OFF, CycleInput
@@ -32,6 +34,10 @@ class CommandGate:
         self._last_sequence = None
 
     def update_command(self, torque: float, received: float, stamp: float, torque_off: bool = False):
+        """Store the latest TorqueCommand. A non-finite torque (NaN, inf) is a command to give no
+        torque: it replaces the previous command (which must not stay fresh) as ``torque_off``."""
+        if not math.isfinite(torque):
+            torque, torque_off = 0.0, True
         self._command = (torque, torque_off, received, stamp)
 
     def update_setpoint(self, crank_angle: float, received: float, stamp: float):

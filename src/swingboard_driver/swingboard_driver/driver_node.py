@@ -50,7 +50,10 @@ SPECS = [
     ParameterSpec("can_channel", "can0", "CAN channel of the bed's bus"),
     ParameterSpec("can_bitrate", 1_000_000, "bit/s (the cyclic exchange needs 1 Mbit/s)", 125_000, 1_000_000),
     ParameterSpec("eds_file", "", "drive EDS; empty = the installed swingboard_drive.eds"),
-    ParameterSpec("candump_log", "", "path of a candump-format log of every frame; empty = off"),
+    ParameterSpec("candump_log", "", "path of a candump-format log of every frame, inside run_directory "
+                  "(a relative path is taken from there); empty = off"),
+    ParameterSpec("run_directory", "", "directory the driver may write into (candump_log); empty = the "
+                  "working directory; swingboard-session passes its run directory", read_only=True),
     ParameterSpec("drive_node_id", 2, "CANopen node id of the drive", 1, 127),
     ParameterSpec("master_node_id", 1, "CANopen node id of this master (its heartbeat)", 1, 127),
     ParameterSpec("cycle_period", 0.001, "s, SYNC period of the cyclic loop", 0.0005, 0.01),
@@ -100,6 +103,9 @@ class DriverNode(LifecycleNode):
     def __init__(self, context=None, **kwargs):
         super().__init__(names.DRIVER, context=context, **kwargs)
         self.values = declare_parameters(self, SPECS)
+        problem = check_paths(self.values)
+        if problem:                 # refused at start, not only at configure
+            raise ValueError(problem)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._stack = None
         self._master: DriveMaster | None = None
@@ -156,7 +162,8 @@ class DriverNode(LifecycleNode):
                                                 v["patient_load_distance"])
             self._linkage = make_plant.dynamics.linkage
             options = BackendOptions(v["backend"], v["can_interface"], v["can_channel"], v["can_bitrate"],
-                                     v["allow_sim_fallback"], v["eds_file"] or installed_eds(), v["candump_log"],
+                                     v["allow_sim_fallback"], v["eds_file"] or installed_eds(),
+                                     candump_path(v),
                                      v["initial_crank_angle"], v["realtime_priority"], v["realtime_cpu"])
             self._stack = open_stack(options, settings, scaling, make_plant)
             if self._stack.fallback_reason:
@@ -316,7 +323,7 @@ class DriverNode(LifecycleNode):
 
     # -- subscriptions (executor thread): latest values only --------------------------------------
     def _on_torque_command(self, msg: TorqueCommand):
-        if self._gate is not None and math.isfinite(msg.torque):
+        if self._gate is not None:                # a NaN torque zeroes torque (command_gate)
             self._gate.update_command(msg.torque, time.monotonic(), _seconds(msg.header.stamp), msg.torque_off)
 
     def _on_safety_status(self, msg: SafetyStatus):
@@ -474,8 +481,36 @@ def diagnostics(node: DriverNode) -> list[DiagnosticStatus]:
     ]
 
 
+def check_paths(v: dict) -> str | None:
+    """The path parameters: ``eds_file`` and ``linkage_config`` empty or readable regular files,
+    ``candump_log`` empty or a file path inside ``run_directory`` (symlinks resolved) whose
+    directory exists and that is not something other than a regular file; the reason, or None.
+    """
+    for name in ("eds_file", "linkage_config"):
+        path = v[name]
+        if path and not os.path.isfile(path):
+            return f"{name} {path!r} is not a regular file"
+        if path and not os.access(path, os.R_OK):
+            return f"{name} {path!r} is not readable"
+    log = v["candump_log"]
+    if log:
+        base = os.path.realpath(v["run_directory"] or os.getcwd())
+        target = os.path.realpath(os.path.join(base, log))
+        if os.path.commonpath([base, target]) != base or target == base:
+            return (f"candump_log {log!r} is outside the run directory {base} (the driver writes only "
+                    f"there)")
+        if os.path.lexists(target) and not os.path.isfile(target):
+            return f"candump_log {log!r} exists and is not a regular file"
+        if not os.path.isdir(os.path.dirname(target)):
+            return f"candump_log {log!r}: directory {os.path.dirname(target)} does not exist"
+    return None
+
+
 def check_values(v: dict) -> str | None:
     """Cross-parameter rules; the reason a set of values is refused, or None."""
+    problem = check_paths(v)
+    if problem:
+        return problem
     if v["can_interface"] not in CAN_INTERFACES:
         return f"can_interface {v['can_interface']!r} is not one of {', '.join(CAN_INTERFACES)}"
     if v["master_node_id"] == v["drive_node_id"]:
@@ -490,6 +525,13 @@ def check_values(v: dict) -> str | None:
     if v["rpdo_deadline"] <= 2 * v["cycle_period"]:
         return f"rpdo_deadline ({v['rpdo_deadline']} s) must exceed two cycle periods"
     return None
+
+
+def candump_path(v: dict) -> str:
+    """Where the candump log goes: ``candump_log`` taken from ``run_directory``; "" = no log."""
+    if not v["candump_log"]:
+        return ""
+    return os.path.realpath(os.path.join(v["run_directory"] or os.getcwd(), v["candump_log"]))
 
 
 def link_settings(v: dict, scaling: DriveScaling) -> LinkSettings:
