@@ -26,9 +26,10 @@ from std_msgs.msg import String
 from swingboard_common import names, qos
 from swingboard_common.entry import run_node
 from swingboard_common.parameters import ParameterSpec, declare_parameters, validate_choices
+from swingboard_common.session_limits import FixedLimit, SessionLimits
 from swingboard_dynamics import ConfigError, LinkageDynamics, PatientLoad, default_config, load_config
-from swingboard_msgs.msg import (BoardState, ControllerState, LoadEstimate, SafetyStatus, TherapySetpoint,
-                                 TorqueCommand)
+from swingboard_msgs.msg import (BoardState, ControllerState, LoadEstimate, SafetyStatus, SessionStatus,
+                                 TherapySetpoint, TorqueCommand)
 from swingboard_msgs.srv import Command
 
 from .control_law import MODES, ControlSettings, PidGains, Reference
@@ -84,6 +85,15 @@ PARAMETERS = [
     ParameterSpec("load_estimate_period", 0.1, "s, period of LoadEstimate", 0.01, 10.0, read_only=True),
 ]
 SPECS = {spec.name: spec for spec in PARAMETERS}
+# Fixed while a session runs (swingboard_common.session_limits): narrowing allowed, widening refused.
+FIXED_IN_SESSION = (
+    FixedLimit("safety_timeout"), FixedLimit("max_state_age"), FixedLimit("setpoint_timeout"),
+    FixedLimit("proportional_gain"), FixedLimit("integral_gain"), FixedLimit("derivative_gain"),
+    FixedLimit("integral_limit"), FixedLimit("torque_limit", zero_is_widest=True),
+    FixedLimit("torque_rate_limit"), FixedLimit("max_time_step"),
+    FixedLimit("interaction_threshold"), FixedLimit("interaction_hold_time"),
+    FixedLimit("load_reversal_enabled", wider="false"),
+)
 
 
 def stamp_seconds(stamp) -> float:
@@ -160,6 +170,9 @@ class ControllerNode(Node):
         self.create_subscription(BoardState, names.BOARD_STATE, self._on_board_state, qos.CONTROL_LATEST)
         self.create_subscription(TherapySetpoint, names.SETPOINT, self._on_setpoint, qos.CONTROL_LATEST)
         self.create_subscription(SafetyStatus, names.SAFETY_STATUS, self._on_safety, qos.STATUS)
+        self._session_limits = SessionLimits(FIXED_IN_SESSION)
+        self.create_subscription(SessionStatus, names.SESSION_STATUS,
+                                 lambda m: self._session_limits.observe_session(m.state), qos.LATCHED)
         self._reversal_client = self.create_client(Command, names.LOAD_REVERSAL)
         self.create_timer(self._values["watchdog_period"], self._watchdog)
         self.create_timer(self._values["load_estimate_period"], self._publish_estimate)
@@ -200,6 +213,11 @@ class ControllerNode(Node):
             build_parts(candidate, self._dynamics.crank_torque_limit, self._gyration_radius_sq)
         except ValueError as error:
             return SetParametersResult(successful=False, reason=str(error))
+        refusal = self._session_limits.refusal(self._values, {p.name: candidate[p.name] for p in parameters
+                                                              if p.name in SPECS})
+        if refusal:
+            self._event(f"controller: {refusal}")
+            return SetParametersResult(successful=False, reason=refusal)
         return SetParametersResult(successful=True)
 
     def _apply_parameters(self, parameters) -> None:
