@@ -25,7 +25,7 @@ class ParamsFileError(ValueError):
 
 
 def declared_parameters() -> dict[str, frozenset[str]]:
-    """``{node name: names it declares}`` for the five nodes of the bed."""
+    """``{node name: names it declares}`` for every node swingboard-session can start."""
     from swingboard_common import names
     from swingboard_controller.controller_node import SPECS as CONTROLLER
     from swingboard_controller.safety_monitor import LIMIT_DEFINITIONS
@@ -38,9 +38,17 @@ def declared_parameters() -> dict[str, frozenset[str]]:
     hard = {d.name: d.hard for d in LIMIT_DEFINITIONS}
     safety = [s.name for s in (*BASE_SPECS, *hard_limit_specs(), *limit_specs(hard))]
     trajectory = [s.name for s in (*NODE_SPECS, *setting_specs(TherapySettings()))]
-    return {names.DRIVER: frozenset(DRIVER), names.CONTROLLER: frozenset(CONTROLLER),
-            names.SAFETY_MONITOR: frozenset(safety), names.TRAJECTORY_GENERATOR: frozenset(trajectory),
-            names.RECORDER: frozenset(RECORDER)}
+    declared = {names.DRIVER: frozenset(DRIVER), names.CONTROLLER: frozenset(CONTROLLER),
+                names.SAFETY_MONITOR: frozenset(safety), names.TRAJECTORY_GENERATOR: frozenset(trajectory),
+                names.RECORDER: frozenset(RECORDER)}
+    try:  # the live-view nodes (swingboard_view), when installed
+        from swingboard_view.foxglove_node import SPECS as FOXGLOVE
+        from swingboard_view.linkage_state_node import SPECS as LINKAGE_STATE
+    except ImportError:
+        return declared
+    declared[names.FOXGLOVE_BRIDGE] = frozenset(spec.name for spec in FOXGLOVE)
+    declared[names.LINKAGE_STATE_PUBLISHER] = frozenset(spec.name for spec in LINKAGE_STATE)
+    return declared
 
 
 def _nearest(name: str, candidates) -> str:
