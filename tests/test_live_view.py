@@ -11,6 +11,7 @@ import pytest
 from rclpy.serialization import deserialize_message
 
 from swingboard_common import names
+from std_msgs.msg import String
 from swingboard_msgs.msg import BoardState
 from swingboard_view.description import BOARD_POINT, Transform, frame_in
 from tf2_msgs.msg import TFMessage
@@ -76,7 +77,7 @@ def test_foxglove_client_gets_board_state_and_tf_and_e_agrees_to_1e_9_m(bed):
     session = bed("--live-view", "--set", f"foxglove_bridge:port:={port}",
                   "--set", "foxglove_bridge:max_rate:=0.0")
     session.command(names.SESSION_START, "live view test")
-    topics = {names.BOARD_STATE, names.TF}
+    topics = {names.BOARD_STATE, names.TF, names.ROBOT_DESCRIPTION}
     received, channels = asyncio.run(_receive(port, topics, seconds=4.0))
     assert channels[names.BOARD_STATE]["schemaName"] == "swingboard_msgs/msg/BoardState"
     assert channels[names.BOARD_STATE]["encoding"] == "cdr"
@@ -84,6 +85,10 @@ def test_foxglove_client_gets_board_state_and_tf_and_e_agrees_to_1e_9_m(bed):
     assert "geometry_msgs/Point board_point_position" in channels[names.BOARD_STATE]["schema"]
     assert channels[names.TF]["schemaName"] == "tf2_msgs/msg/TFMessage"
     assert received[names.BOARD_STATE] and received[names.TF]
+    # the latched URDF, published once before this client came, is sent again on subscription
+    assert received[names.ROBOT_DESCRIPTION], "no robot_description"
+    urdf = deserialize_message(received[names.ROBOT_DESCRIPTION][0][1], String).data
+    assert '<robot name="swingboard">' in urdf and 'link name="board_point"' in urdf
 
     boards = {}
     for _, payload in received[names.BOARD_STATE]:

@@ -68,6 +68,10 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--no-report", action="store_true", help="skip the session report")
     parser.add_argument("--live-view", action="store_true",
                         help="also start foxglove_bridge: the bed live in Foxglove (ws://127.0.0.1:8765)")
+    parser.add_argument("--panel", action="store_true",
+                        help="also start the therapist panel (http://127.0.0.1:PORT/); the session is started "
+                             "there, and the bed shuts down when it has ended")
+    parser.add_argument("--panel-port", type=int, default=8080, help="TCP port of the panel (default 8080)")
     return parser
 
 
@@ -234,6 +238,28 @@ class Session:
                 return f"timed out after {timeout_sec:.0f} s"
         return "interrupted (Ctrl-C)"
 
+    def follow_panel_sessions(self) -> str:
+        """With the panel: wait for the therapist's start, follow until a session has ended.
+
+        A FAULTED session does not end the bed: the therapist may reset and start again.
+        """
+        left_idle, last_print = False, 0.0
+        while not self.interrupted:
+            self._check_alive()
+            self.client.spin_for(0.1)
+            session = self.latest.get("session")
+            state = session.state if session is not None else None
+            if state not in (None, SessionStatus.STATE_IDLE, SessionStatus.STATE_FAULTED):
+                left_idle = True
+            elif state == SessionStatus.STATE_FAULTED:
+                left_idle = False
+            if time.monotonic() - last_print >= 1.0:
+                last_print = time.monotonic()
+                self._progress()
+            if left_idle and state == SessionStatus.STATE_IDLE:
+                return "completed"
+        return "interrupted (Ctrl-C)"
+
     def _progress(self) -> None:
         errors = self.tracking_errors[-2000:]
         rms = math.degrees(math.sqrt(sum(e * e for e in errors) / len(errors))) if errors else float("nan")
@@ -301,6 +327,37 @@ def _report(run_dir: pathlib.Path) -> None:
         print(f"report: {report_dir}")
 
 
+def _start_panel(port: int, run_dir: pathlib.Path) -> subprocess.Popen:
+    """``swingboard panel`` for this bed (its own process group, ended by PID)."""
+    log = open(run_dir / "logs" / "panel.log", "ab")
+    try:
+        process = subprocess.Popen([str(pathlib.Path(sys.prefix) / "bin" / "swingboard"), "panel", "--port",
+                                    str(port), "--report-dir", str(run_dir / "report")],
+                                   stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                                   start_new_session=True)
+    finally:
+        log.close()
+    print(f"swingboard-session: therapist panel on http://127.0.0.1:{port}/ : start the session there "
+          "(Ctrl-C ends the bed)", flush=True)
+    return process
+
+
+def _keep_panel(panel: subprocess.Popen, session: Session) -> None:
+    """Leave the panel up with the report linked until Ctrl-C, then end it by PID."""
+    if panel.poll() is None and not session.interrupted:
+        print("swingboard-session: the panel links the report; Ctrl-C ends it", flush=True)
+        while panel.poll() is None and not session.interrupted:
+            time.sleep(0.2)
+    for sig in (signal.SIGINT, signal.SIGKILL):
+        if panel.poll() is not None:
+            break
+        os.kill(panel.pid, sig)
+        try:
+            panel.wait(timeout=5.0)
+        except subprocess.TimeoutExpired:
+            pass
+
+
 def parse_args(argv=None):
     """The command line of ``swingboard-session`` (also used by the system tests)."""
     return _parser().parse_args(argv)
@@ -324,9 +381,14 @@ def main(argv=None) -> int:
     signal.signal(signal.SIGTERM, lambda *_: setattr(session, "interrupted", True))
     outcome = "not started"
     print(f"swingboard-session: run directory {run_dir} (ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID', '0')})")
+    panel = None
     try:
         session.bring_up(config_dir)
-        outcome = session.run_session(args.timeout or _estimated_length(args) * 3 + 60.0)
+        if args.panel:
+            panel = _start_panel(args.panel_port, run_dir)
+            outcome = session.follow_panel_sessions()
+        else:
+            outcome = session.run_session(args.timeout or _estimated_length(args) * 3 + 60.0)
     except (BringupError, ServiceError) as error:
         outcome = f"failed: {error}"
     finally:
@@ -338,6 +400,8 @@ def main(argv=None) -> int:
     print(f"logs: {run_dir / 'logs'}")
     if not args.no_report:
         _report(run_dir)
+    if panel is not None:
+        _keep_panel(panel, session)
     return 0 if outcome == "completed" else 1
 
 

@@ -6,6 +6,7 @@
     swingboard reset [--reason TEXT]          reset a latched STOP (refused while a cause is present)
     swingboard driver configure|activate|deactivate|cleanup|init|enable|halt|recover
     swingboard status [--once] [--duration S] live session / safety / board line
+    swingboard panel [--host H] [--port P] [--token T]   the therapist panel (web page, docs/panel-and-live-view.md)
 
 Every command uses the standard services the ros2 CLI uses, so on a real ROS install
 ``ros2 param set /trajectory_generator flexion_deg 20.0`` does the same as
@@ -65,6 +66,10 @@ def _parser() -> argparse.ArgumentParser:
     status = commands.add_parser("status", help="live status line")
     status.add_argument("--once", action="store_true", help="print one line and exit")
     status.add_argument("--duration", type=float, default=math.inf, help="stop after S seconds")
+
+    panel = commands.add_parser("panel", help="the therapist panel: a local web page (see swingboard panel --help)",
+                                add_help=False)
+    panel.add_argument("panel_args", nargs=argparse.REMAINDER)
     return parser
 
 
@@ -155,6 +160,11 @@ def format_status(latest: dict) -> str:
 
 
 def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv and argv[0] == "panel":        # its own options (aiohttp server, no ROS client here)
+        from . import panel
+
+        return panel.main(argv[1:])
     args = _parser().parse_args(argv)
     try:
         with RosClient() as client:

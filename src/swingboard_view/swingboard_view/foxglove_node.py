@@ -8,7 +8,7 @@ ROS message is passed on untouched (raw subscription, no decoding), so Foxglove 
 what was on the wire. ``max_rate`` thins each topic to at most that many messages per second of
 the node's clock (a 1 kHz board state needs no more than a screen's rate); latched topics
 (``/robot_description``) are sent again when a client subscribes. Messages go out only while a
-client listens. Parameters: docs/live-view.md.
+client listens. Parameters: docs/panel-and-live-view.md.
 """
 from __future__ import annotations
 
@@ -25,7 +25,7 @@ from swingboard_common.parameters import ParameterSpec, declare_parameters
 
 NODE_NAME = "foxglove_bridge"
 LOOPBACK = ("127.0.0.1", "localhost", "::1")
-DEFAULT_TOPICS = [names.NAMESPACE + "/*", "/tf", "/robot_description", names.DIAGNOSTICS]
+DEFAULT_TOPICS = [names.NAMESPACE + "/*", names.TF, names.ROBOT_DESCRIPTION, names.DIAGNOSTICS]
 
 SPECS = (
     ParameterSpec("host", "127.0.0.1", "address the WebSocket server binds (loopback by default; "
@@ -182,10 +182,8 @@ class FoxgloveBridge(Node):
                 self._channels[topic].log(self._latched[topic], log_time=self._now_ns())
 
     def destroy_node(self):
-        try:
-            self.server.stop()
-        finally:
-            return super().destroy_node()
+        self.server.stop()
+        return super().destroy_node()
 
 
 def main(args=None) -> int:

@@ -7,7 +7,7 @@ publishes the transform of every link of the URDF, stamped with the joint state'
 a TF and the BoardState of the same driver cycle carry the same stamp, on sim time too). The same
 works while a bag is replayed: ``swingboard-replay`` republishes the joint states.
 Every frame, fixed ones too, is on ``/tf`` (nothing on ``/tf_static``): a viewer that joins late
-has the whole tree within one period. Parameters: docs/live-view.md.
+has the whole tree within one period. Parameters: docs/panel-and-live-view.md.
 """
 from __future__ import annotations
 
@@ -25,8 +25,8 @@ from swingboard_common.parameters import ParameterSpec, declare_parameters
 from .description import link_transforms, load_linkage_config, urdf
 
 NODE_NAME = "linkage_state_publisher"
-TF_TOPIC = "/tf"
-ROBOT_DESCRIPTION_TOPIC = "/robot_description"
+TF_TOPIC = names.TF
+ROBOT_DESCRIPTION_TOPIC = names.ROBOT_DESCRIPTION
 # tf2's dynamic broadcaster QoS.
 TF_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
                     durability=DurabilityPolicy.VOLATILE)
