@@ -20,6 +20,7 @@
   <exec_depend>swingboard_recorder</exec_depend>
   <exec_depend>swingboard_view</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-aiohttp</exec_depend>  <!-- swingboard panel -->
 
   <test_depend>python3-pytest</test_depend>
 

@@ -17,6 +17,7 @@
   <exec_depend>swingboard_dynamics</exec_depend>
   <exec_depend>swingboard_recorder</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <!-- foxglove_bridge also needs the foxglove-sdk package from PyPI (no rosdep key; requirements.lock) -->
 
   <test_depend>python3-pytest</test_depend>
 
