@@ -13,7 +13,8 @@ Events whose text is the same once its numbers are taken out (``monitor did not 
 0.021 s`` and ``... 0.087 s``) and that come from the same node with the same severity are one
 group: its count, first and last time, and the text with each number shown as the range it took.
 Groups are ordered safety first, then warning, then info; within each, the groups of the session
-come before those that lie wholly before its start (the bring-up), each by first occurrence.
+come before those that lie wholly before its start (the bring-up), safety rows STOP before WARN
+before the rest, each by first occurrence.
 """
 from __future__ import annotations
 
@@ -87,9 +88,17 @@ def group(events: list[dict[str, Any]]) -> list[dict[str, Any]]:
     for entry in groups.values():
         entry["text"] = _merged_text(entry.pop("_pattern"), entry.pop("_numbers"))
         out.append(entry)
-    # within a severity: the session's own events first, the start-up before it (all < 0) after them
-    out.sort(key=lambda g: (SEVERITIES.index(g["severity"]), g["last"] < 0, g["first"]))
+    # within a severity: the session's own events first, the start-up before it (all < 0) after
+    # them; safety rows: STOPs first, then WARNs, then the rest (OK again, armed, resets)
+    out.sort(key=lambda g: (SEVERITIES.index(g["severity"]), g["last"] < 0, _rank(g), g["first"]))
     return out
+
+
+def _rank(entry: dict[str, Any]) -> int:
+    if entry["severity"] != "safety":
+        return 0
+    text = entry["text"]
+    return 0 if "STOP" in text or "emergency" in text else 1 if "WARN" in text else 2
 
 
 def counts(groups: list[dict[str, Any]]) -> dict[str, int]:

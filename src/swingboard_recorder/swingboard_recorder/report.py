@@ -32,7 +32,7 @@ MAX_PLOT_POINTS = 20000
 PLOTS = ("board_angle.png", "board_point.png", "torque.png", "events.png")
 CAPTIONS = {
     "board_angle.png": "Board angle: measured and the generator's reference; cycles numbered, holds shaded; "
-                       "red/orange lines: safety STOP/WARN.",
+                       "red/orange lines: safety STOP/WARN (grey dotted: before the session, during the bring-up).",
     "board_point.png": "Board point E: speed and acceleration against their limits.",
     "torque.png": "Torque at the crank: the command, its feed-forward and feedback parts, the model terms.",
     "events.png": "Safety level and every event on the time axis (labels thinned; the full list is above).",
@@ -104,7 +104,7 @@ def format_summary(summary: dict) -> str:
             lines.append(f"  {key:12s} {_fmt(row['peak'])} {units[key]} at {row['at']:.2f} s, "
                          f"limit {_fmt(row['limit'])} ({source}), over limit {row['time_over_limit']:.3f} s")
     if "board_angle_deg" in summary:
-        lines.append(f"board angle range: {summary['board_angle_deg']['min']:+.1f} .. "
+        lines.append(f"board angle range (whole recording): {summary['board_angle_deg']['min']:+.1f} .. "
                      f"{summary['board_angle_deg']['max']:+.1f} deg")
     if "tracking" in summary:
         lines.append(f"tracking error while torque was given ({summary['tracking']['samples']} samples):")
@@ -146,10 +146,12 @@ def _thin(*arrays):
 
 
 def _mark_events(axis, session: Session) -> None:
+    """Safety STOP (red) and WARN (orange) lines; those of the bring-up before the session grey."""
     for event in session.events:
         if event["source"] == "safety" and event["level"] != "OK" and event["time"] >= -SESSION_MARGIN:
-            axis.axvline(event["time"], color="red" if event["level"] == "STOP" else "orange",
-                         linewidth=0.8, alpha=0.7)
+            before = session.started and event["time"] < 0
+            color = "tab:gray" if before else "red" if event["level"] == "STOP" else "orange"
+            axis.axvline(event["time"], color=color, linewidth=0.8, alpha=0.7, linestyle=":" if before else "-")
 
 
 def time_window(session: Session) -> tuple[float, float]:

@@ -333,6 +333,22 @@ def _sample_spans(time: np.ndarray, end: float | None = None) -> np.ndarray:
     return np.minimum(spans, 10 * float(np.median(np.diff(time))))   # a gap is no hold
 
 
+def _runs(mask: np.ndarray, phase: np.ndarray) -> list[tuple[int, int]]:
+    """``(first, last)`` sample indexes of each run of consecutive ``mask`` samples of one phase."""
+    out = []
+    start = None
+    for i in np.flatnonzero(mask):
+        if start is not None and i == last + 1 and phase[i] == phase[last]:
+            last = i
+            continue
+        if start is not None and last > start:
+            out.append((start, last))
+        start = last = i
+    if start is not None and last > start:
+        out.append((start, last))
+    return out
+
+
 def _cycles_done_time(session: Session) -> float | None:
     """When the generator said its prescribed cycles were done ("N cycles done: ...")."""
     for event in session.events:
@@ -347,6 +363,8 @@ def cycles(session: Session) -> list[dict[str, Any]]:
 
     ``prescribed_*`` come from the reference the generator gave in the cycle (warm-up and
     reduced ranges included), the achieved ones from the measured board angle over the same time.
+    Speeds are the mean speed of the moves: the angle travelled from the start to the end of each
+    move, over the moves' time (reference and measured angle at the same instants).
     Extension is the magnitude of the most negative board angle (the therapy settings'
     convention: the extension end is at ``-extension_deg``). A cycle is ``completed`` when a later
     cycle began or the generator reported its prescribed cycles done after it.
@@ -359,10 +377,6 @@ def cycles(session: Session) -> list[dict[str, Any]]:
     done = _cycles_done_time(session)
     numbers = np.unique(index[index >= 1])
     board, controller = session.board, session.controller
-    if board is not None and len(board):
-        # the setpoint's phase at each board sample (the last setpoint at or before it)
-        at = np.clip(np.searchsorted(setpoint.time, board.time, side="right") - 1, 0, len(setpoint) - 1)
-        board_phase, board_cycle = phase[at], index[at]
     out = []
     for number in numbers:
         selected = (index == number) & np.isin(phase, CYCLE_PHASES)
@@ -374,9 +388,11 @@ def cycles(session: Session) -> list[dict[str, Any]]:
         reference = setpoint["board_angle"][selected]
         row["prescribed_flexion_deg"] = math.degrees(float(reference.max()))
         row["prescribed_extension_deg"] = -math.degrees(float(reference.min()))
-        moving = selected & np.isin(phase, MOVE_PHASES)
-        row["prescribed_speed_deg_s"] = (math.degrees(float(np.mean(np.abs(setpoint["board_velocity"][moving]))))
-                                         if moving.any() else None)
+        moves = _runs(selected & np.isin(phase, MOVE_PHASES), phase)
+        move_time = sum(float(setpoint.time[b] - setpoint.time[a]) for a, b in moves)
+        reference_angle = setpoint["board_angle"]
+        row["prescribed_speed_deg_s"] = (math.degrees(sum(abs(float(reference_angle[b] - reference_angle[a]))
+                                                          for a, b in moves) / move_time) if move_time > 0 else None)
         for name, hold_phase in (("hold_flexion", PHASE_HOLD_FLEXION), ("hold_extension", PHASE_HOLD_EXTENSION)):
             row[name] = float(np.sum(spans[selected & (phase == hold_phase)]))
         row["completed"] = bool(np.any(index > number)) or (done is not None and times[-1] <= done + 0.5)
@@ -386,11 +402,11 @@ def cycles(session: Session) -> list[dict[str, Any]]:
                 angles = board["board_angle"][inside]
                 row["flexion_deg"] = math.degrees(float(angles.max()))
                 row["extension_deg"] = -math.degrees(float(angles.min()))
-            in_move = inside & (board_cycle == number) & np.isin(board_phase, MOVE_PHASES)
-            if np.count_nonzero(in_move) > 1:
-                steps = np.abs(np.diff(board["board_angle"])) * (in_move[1:] & in_move[:-1])
-                move_time = float(np.sum(np.diff(board.time)[in_move[1:] & in_move[:-1]]))
-                row["speed_deg_s"] = math.degrees(float(steps.sum()) / move_time) if move_time > 0 else None
+            if move_time > 0:
+                travel = sum(abs(float(np.interp(setpoint.time[b], board.time, board["board_angle"])
+                                       - np.interp(setpoint.time[a], board.time, board["board_angle"])))
+                             for a, b in moves)
+                row["speed_deg_s"] = math.degrees(travel / move_time)
         if controller is not None and len(controller):
             inside = (controller.time >= times[0]) & (controller.time <= times[-1])
             if inside.any():
@@ -406,6 +422,9 @@ def cycle_at(session: Session, time: float) -> int:
         return 0
     at = int(np.searchsorted(setpoint.time, time, side="right")) - 1
     return int(setpoint["cycle_index"][max(at, 0)]) if at >= 0 else 0
+
+
+_TIMING_KEY = re.compile(r"(^|_)(rate|gap|late|lateness|overrun|overruns|jitter|latency|on_time)(_|$)")
 
 
 def timing_health(session: Session) -> list[dict[str, Any]]:
@@ -434,8 +453,7 @@ def timing_health(session: Session) -> list[dict[str, Any]]:
         rows.append({"name": name, "node": name.split(": ")[0], "samples": len(samples),
                      "worst_level": DIAGNOSTIC_LEVELS.get(worst, str(worst)),
                      "not_ok_fraction": float(np.mean(levels > 0)), "last_message": samples[-1][2],
-                     "timing": "timing" in name or any(re.search(r"rate|gap|late|overrun|jitter|latency|period", k)
-                                                       for k in values),
+                     "timing": "timing" in name or any(_TIMING_KEY.search(k) for k in values),
                      "values": values})
     return rows
 
