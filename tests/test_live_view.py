@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import asyncio
 import json
+import pathlib
 import socket
 import struct
+import sys
 
 import pytest
 from rclpy.serialization import deserialize_message
@@ -72,7 +74,15 @@ def _stamp(message) -> int:
     return message.header.stamp.sec * 1_000_000_000 + message.header.stamp.nanosec
 
 
-def test_foxglove_client_gets_board_state_and_tf_and_e_agrees_to_1e_9_m(bed):
+def _plain(tf_message) -> list[Transform]:
+    return [Transform(t.header.frame_id, t.child_frame_id,
+                      (t.transform.translation.x, t.transform.translation.y, t.transform.translation.z),
+                      (t.transform.rotation.x, t.transform.rotation.y, t.transform.rotation.z, t.transform.rotation.w))
+            for t in tf_message.transforms]
+
+
+def test_foxglove_client_gets_board_state_and_tf_and_e_agrees_to_1e_9_m_and_a_replay_gives_the_same_tf(
+        bed, read_bag, processes, ros_nodes, spin):
     port = _free_port()
     session = bed("--live-view", "--set", f"foxglove_bridge:port:={port}",
                   "--set", "foxglove_bridge:max_rate:=0.0")
@@ -100,14 +110,38 @@ def test_foxglove_client_gets_board_state_and_tf_and_e_agrees_to_1e_9_m(bed):
         board = boards.get(_stamp(tf.transforms[0]))
         if board is None:
             continue
-        transforms = [Transform(t.header.frame_id, t.child_frame_id,
-                                (t.transform.translation.x, t.transform.translation.y, t.transform.translation.z),
-                                (t.transform.rotation.x, t.transform.rotation.y, t.transform.rotation.z,
-                                 t.transform.rotation.w)) for t in tf.transforms]
-        (x, y, z), _ = frame_in(transforms, BOARD_POINT)
+        (x, y, z), _ = frame_in(_plain(tf), BOARD_POINT)
         expected = board.board_point_position
         assert abs(x - expected.x) <= 1e-9 and abs(y - expected.y) <= 1e-9 and abs(z - expected.z) <= 1e-9
         matched += 1
         positions.add((round(x, 6), round(y, 6)))
     assert matched >= 5, f"only {matched} TF messages had a board state of the same stamp"
     assert len(positions) >= 2, "the board did not move during the session"
+
+    # The bag keeps /tf and /robot_description; replaying its joint states beside a
+    # linkage_state_publisher gives the recorded TF again, stamp for stamp, value for value.
+    session.close()
+    recorded = read_bag(session.run_dir, topics=[names.TF, names.ROBOT_DESCRIPTION, names.JOINT_STATES])
+    assert recorded.get(names.ROBOT_DESCRIPTION), "the URDF is not in the bag"
+    recorded_tf = {_stamp(m.transforms[0]): m for _, m in recorded[names.TF]}
+    assert len(recorded_tf) >= 10
+    replayed = []
+    listener = ros_nodes.node("tf_listener")
+    listener.create_subscription(TFMessage, names.TF, replayed.append, 1000)
+    executor = ros_nodes.executor(listener)
+    bin_dir = pathlib.Path(sys.prefix) / "bin"
+    processes.start([str(bin_dir / "linkage_state_publisher"), "--ros-args", "-p", "publish_rate:=0.0"],
+                    name="linkage_state_publisher")
+    assert spin(executor, lambda: listener.count_publishers(names.TF) > 0, 30.0)
+    replay = processes.start([str(bin_dir / "swingboard-replay"), str(session.run_dir), "--rate", "4",
+                              "--topics", names.JOINT_STATES, "--wait", "3"], name="replay")
+    spin(executor, lambda: replay.poll() is not None, 120.0)
+    spin(executor, lambda: False, 1.0)
+    assert replay.returncode == 0, pathlib.Path(replay.log_path).read_text()[-2000:]
+    same = 0
+    for message in replayed:
+        original = recorded_tf.get(_stamp(message.transforms[0]))
+        if original is not None:
+            assert _plain(message) == _plain(original)
+            same += 1
+    assert same >= 0.9 * len(recorded_tf), f"{same} of {len(recorded_tf)} recorded TF messages replayed"
