@@ -46,7 +46,10 @@ def make_kernels(sin, cos, atan2, sqrt):
         k_coef = b * b - a * a - c * c - d * d + 2.0 * a * d * cq
         radius = sqrt(e_coef * e_coef + f_coef * f_coef)
         cos_psi = k_coef / radius
-        sin_psi = sign * sqrt(1.0 - cos_psi * cos_psi)
+        # 1 - cos^2 is clipped at 0 without a branch (0.5 (x + |x|) = max(x, 0)): near a change
+        # point rounding can push |cos_psi| a few ulp above 1, which would be a silent NaN
+        one_minus = 1.0 - cos_psi * cos_psi
+        sin_psi = sign * sqrt(0.5 * (one_minus + abs(one_minus)))
         cos_phi, sin_phi = e_coef / radius, f_coef / radius
         c3 = cos_phi * cos_psi - sin_phi * sin_psi
         s3 = sin_phi * cos_psi + cos_phi * sin_psi

@@ -43,9 +43,10 @@ def _time_weights(t, period):
     return np.diff(np.append(t, t[0] + period))
 
 
-def point_metrics(linkage, cycle, qd, qdd, name, qddd=0.0):
-    """Stroke, peak speed, acceleration and jerk of point B, C or E over a sampled motion
-    (crank jerk ``qddd`` rad/s^3, zero for constant speed)."""
+def point_kinematics(linkage, cycle, qd, qdd, name, qddd=0.0):
+    """Position (m), velocity (m/s), acceleration (m/s^2) and jerk (m/s^3) of point B, C or E
+    over a sampled motion, as complex arrays x + iy in the frame at A (crank jerk ``qddd``
+    rad/s^3, zero for constant speed)."""
     radius = {'B': None, 'C': linkage.config.rocker,
               'E': linkage.config.rocker + linkage.config.board_extension}[name]
     position = cycle[name]
@@ -62,6 +63,13 @@ def point_metrics(linkage, cycle, qd, qdd, name, qddd=0.0):
     velocity = radius * 1j * rate * direction
     acceleration = radius * (1j * accel - rate * rate) * direction
     jerk = radius * (1j * (jerk_rate - rate ** 3) - 3.0 * rate * accel) * direction
+    return position, velocity, acceleration, jerk
+
+
+def point_metrics(linkage, cycle, qd, qdd, name, qddd=0.0):
+    """Stroke (m), peak speed (m/s), acceleration (m/s^2) and jerk (m/s^3) of point B, C or E
+    over a sampled motion (see :func:`point_kinematics`)."""
+    position, velocity, acceleration, jerk = point_kinematics(linkage, cycle, qd, qdd, name, qddd)
     return {
         'stroke_vertical_m': float(np.ptp(position.imag)),
         'stroke_horizontal_m': float(np.ptp(position.real)),
@@ -171,38 +179,127 @@ def analyze(dynamics, motion=None, samples=3600, with_checks=True):
         'min_safety_factor': float(min(s.safety_factor for s in stresses.values())),
         'load': None if dynamics.load is None else dataclasses.asdict(dynamics.load),
     }
+    result['warnings'] = list(linkage.warnings)
     if with_checks:
         result['checks'] = numerical_checks(dynamics, cycle, forces, breakdown)
+    check_finite(result)
     result['arrays'] = {'t': t, 'q': q, 'qd': qd, 'qdd': qdd, 'cycle': cycle,
                         'breakdown': breakdown, 'forces': forces,
                         'd_point': config.ground * np.exp(1j * config.ground_angle)}
     return result
 
 
-def lossless(dynamics):
-    """The same design and load with every loss (damping, friction, Coulomb) set to zero."""
+def check_finite(value, path='analysis'):
+    """Raise ``ValueError`` naming the first non-finite number of a result mapping (NaN
+    anywhere; +-inf anywhere but the ``*_margin`` entries, infinite when a requirement is 0)."""
+    if isinstance(value, dict):
+        for key, item in value.items():
+            check_finite(item, f'{path}.{key}')
+    elif isinstance(value, (list, tuple)):
+        for index, item in enumerate(value):
+            check_finite(item, f'{path}[{index}]')
+    elif isinstance(value, (float, np.floating)):
+        if math.isnan(value) or (math.isinf(value) and not path.endswith('_margin')):
+            raise ValueError(f'non-finite result {path} = {value}: the design or its mass model '
+                             'is outside what the model can evaluate')
+
+
+def lossless(dynamics, rotor_inertia=True):
+    """The same design and load with every loss (damping, friction, Coulomb) set to zero;
+    ``rotor_inertia=False`` also removes the motor rotor and reducer inertia (a bare linkage,
+    as a model without the drive train has it)."""
     zero = {j: 0.0 for j in JOINTS}
-    data = deep_merge(config_to_dict(dynamics.config), {'mass_model': {
-        'damping': zero, 'coulomb': zero,
-        'reducer': {'viscous_friction': 0.0, 'coulomb_friction': 0.0}}})
+    changes = {'damping': zero, 'coulomb': zero,
+               'reducer': {'viscous_friction': 0.0, 'coulomb_friction': 0.0}}
+    if not rotor_inertia:
+        changes['reducer']['inertia'] = 0.0
+        changes['motor'] = {'rotor_inertia': 0.0}
+    data = deep_merge(config_to_dict(dynamics.config), {'mass_model': changes})
     return LinkageDynamics(config_from_dict(data, dynamics.config.source), load=dynamics.load)
 
 
-def energy_drift(dynamics, duration=10.0, dt=1e-3, start_angle=None):
-    """Undriven, lossless RK4 run: max |E(t) - E(0)| (J) and drift per crank-speed cycle."""
-    conservative = lossless(dynamics)
+def energy_drift(dynamics, duration=10.0, dt=1e-3, start_angle=None, rotor_inertia=True):
+    """Undriven, lossless RK4 swing from rest: how well the integrator keeps the energy.
+
+    The swing starts at rest 1 rad past the minimum-board dead centre (or at ``start_angle``
+    rad) and runs ``duration`` s at ``dt`` s. An oscillation is two reversals of the crank
+    velocity (a crank that goes over the top counts its revolutions instead).
+
+    Parameters
+    ----------
+    rotor_inertia : bool
+        False: without the reflected rotor and reducer inertia (see :func:`lossless`).
+
+    Returns
+    -------
+    dict
+        'max_energy_error_j' (max |E(t) - E(0)|, J), 'final_energy_error_j' (J),
+        'oscillations' (count, float), 'per_oscillation_j' (|E(end) - E(0)| / oscillations,
+        J), 'initial_energy_j', 'duration_s', 'dt_s', 'rotor_inertia', 'diverged' (True when
+        the state became non-finite; the errors are then inf).
+    """
+    conservative = lossless(dynamics, rotor_inertia=rotor_inertia)
     q0 = dynamics.linkage.dead_centre_crank_angles()[0] + 1.0 if start_angle is None else start_angle
     plant = Plant(conservative, crank_angle=q0, crank_velocity=0.0)
     start = conservative.energy(q0, 0.0)
     worst = 0.0
+    reversals, previous, diverged = 0, 0.0, False
     for _ in range(round(duration / dt)):
-        q, qd, _ = plant.step(0.0, dt)
-        worst = max(worst, abs(conservative.energy(q, qd) - start))
-    cycles = duration / (2.0 * math.pi / dynamics.config.crank_speed)
-    return {'max_energy_error_j': worst,
-            'final_energy_error_j': conservative.energy(plant.crank_angle, plant.crank_velocity) - start,
-            'per_cycle_j': abs(conservative.energy(plant.crank_angle, plant.crank_velocity) - start) / cycles,
-            'duration_s': duration, 'dt_s': dt, 'initial_energy_j': start}
+        try:
+            q, qd, _ = plant.step_held(0.0, dt)
+        except ValueError:
+            diverged = True
+            break
+        error = abs(conservative.energy(q, qd) - start)
+        if not math.isfinite(error):
+            diverged = True
+            break
+        worst = max(worst, error)
+        if qd != 0.0:
+            if previous != 0.0 and (qd > 0.0) != (previous > 0.0):
+                reversals += 1
+            previous = qd
+    turns = abs(plant.crank_angle - q0) / (2.0 * math.pi)
+    oscillations = reversals / 2.0 if reversals >= 2 else max(turns, 1e-12)
+    final = (conservative.energy(plant.crank_angle, plant.crank_velocity) - start
+             if not diverged else math.inf)
+    return {'max_energy_error_j': worst if not diverged else math.inf,
+            'final_energy_error_j': final,
+            'oscillations': oscillations,
+            'per_oscillation_j': abs(final) / oscillations,
+            'duration_s': duration, 'dt_s': dt, 'initial_energy_j': start,
+            'rotor_inertia': rotor_inertia, 'diverged': diverged}
+
+
+def open_loop_periodicity(dynamics, dt=1e-3):
+    """Replay the inverse-dynamics torque of one revolution at constant crank speed, open loop.
+
+    The torque tau(t) = feedforward_torque(w t, w, 0) (w = the design's crank speed) is a
+    function of time only, evaluated at every RK4 stage (continuous input mode), from the
+    exact start state (0 rad, w). No feedback: the state after one period matches the start
+    only as far as forward dynamics, inverse dynamics and the integrator agree.
+
+    Returns
+    -------
+    dict
+        'angle_difference_rad' (|q(T) - 2 pi|), 'speed_difference_rad_s' (|qd(T) - w|),
+        'cycle_match_percent' (100 (1 - |qd(T) - w| / w)), 'dt_s', 'period_s'.
+    """
+    speed = dynamics.config.crank_speed
+    period = 2.0 * math.pi / speed
+    steps = round(period / dt)
+    dt = period / steps
+    plant = Plant(dynamics, crank_angle=0.0, crank_velocity=speed)
+
+    def torque(t, q, qd):
+        return dynamics.feedforward_torque(speed * t, speed, 0.0)
+
+    for _ in range(steps):
+        plant.step_continuous(torque, dt)
+    return {'angle_difference_rad': abs(plant.crank_angle - 2.0 * math.pi),
+            'speed_difference_rad_s': abs(plant.crank_velocity - speed),
+            'cycle_match_percent': 100.0 * (1.0 - abs(plant.crank_velocity - speed) / speed),
+            'dt_s': dt, 'period_s': period}
 
 
 def periodicity(dynamics, cycles=4, dt=1e-3, natural_frequency=20.0):
@@ -240,8 +337,10 @@ def periodicity(dynamics, cycles=4, dt=1e-3, natural_frequency=20.0):
 
 
 def numerical_checks(dynamics, cycle, forces, breakdown):
-    """The model's self-checks: loop closure, Newton-Euler vs Lagrange, energy drift,
-    periodicity, and RK4 at 1 ms against an adaptive reference (undriven swing, 3 s)."""
+    """The model's self-checks: loop closure (m), Newton-Euler vs Lagrange (N m), energy drift
+    of a lossless undriven swing (J per oscillation, :func:`energy_drift`), open-loop
+    periodicity (:func:`open_loop_periodicity`), and RK4 at 1 ms against an adaptive reference
+    (undriven swing, 3 s)."""
     config = dynamics.config
     d_point = config.ground * np.exp(1j * config.ground_angle)
     closure = max(float(np.max(np.abs(np.abs(cycle['B']) - config.crank))),
@@ -251,7 +350,7 @@ def numerical_checks(dynamics, cycle, forces, breakdown):
         'loop_closure_residual_m': closure,
         'newton_euler_vs_lagrange_nm': float(np.max(np.abs(forces.crank_torque - breakdown.total))),
         'energy': energy_drift(dynamics),
-        'periodicity': periodicity(dynamics),
+        'periodicity': open_loop_periodicity(dynamics),
         'rk4_vs_adaptive_reference': rk4_against_reference(
             dynamics, dynamics.linkage.dead_centre_crank_angles()[0] + 1.0, 0.0),
     }

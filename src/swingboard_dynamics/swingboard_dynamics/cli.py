@@ -17,6 +17,10 @@ from .config import ConfigError, default_config, load_config
 from .dynamics import LinkageDynamics
 
 PROGRAM = 'swingboard-analyze'
+MAX_TORQUE = 1e4          # N m at the crank, --torque
+MAX_FREQUENCY = 1e3       # Hz, --torque sine
+MAX_INITIAL_SPEED = 1e3   # rad/s, --initial-speed-rad-s
+MAX_INITIAL_ANGLE_DEG = 1e6
 
 
 class _Parser(argparse.ArgumentParser):
@@ -31,6 +35,20 @@ def _load(path):
     return default_config() if path is None else load_config(path)
 
 
+def _warn(linkage):
+    """The design's warnings (near a change point, transmission angle near 0/180 deg), one
+    ``swingboard-analyze: warning: ...`` line each on stderr."""
+    for text in linkage.warnings:
+        sys.stderr.write(f'{PROGRAM}: warning: {text}\n')
+
+
+def _bounded(name, value, low, high, unit):
+    """``value`` if finite and inside [low, high] (unit in the message), else ConfigError."""
+    if not (math.isfinite(value) and low <= value <= high):
+        raise ConfigError(f'{name} must be between {low:g} and {high:g} {unit} (got {value!r})')
+    return value
+
+
 def _torque_profile(text):
     """'zero' | 'constant:V' | 'sine:A,HZ' -> (kind, amplitude N m, frequency Hz)."""
     try:
@@ -39,15 +57,17 @@ def _torque_profile(text):
         kind, _, values = text.partition(':')
         if kind == 'constant':
             value = float(values)
-            if math.isfinite(value):
+            if math.isfinite(value) and abs(value) <= MAX_TORQUE:
                 return 'constant', value, 0.0
         elif kind == 'sine':
             amplitude, frequency = (float(v) for v in values.split(','))
-            if math.isfinite(amplitude) and math.isfinite(frequency) and frequency >= 0:
+            if (math.isfinite(amplitude) and abs(amplitude) <= MAX_TORQUE
+                    and math.isfinite(frequency) and 0 <= frequency <= MAX_FREQUENCY):
                 return 'sine', amplitude, frequency
     except ValueError:
         pass
-    raise ConfigError(f'--torque must be zero, constant:V or sine:A,HZ (got {text!r})')
+    raise ConfigError(f'--torque must be zero, constant:V or sine:A,HZ with |V|, |A| <= '
+                      f'{MAX_TORQUE:g} N m and 0 <= HZ <= {MAX_FREQUENCY:g} Hz (got {text!r})')
 
 
 def _json_ready(value):
@@ -105,8 +125,10 @@ def _human_report(report):
     if checks:
         lines.append(f'checks: loop closure {checks["loop_closure_residual_m"]:.1e} m, '
                      f'Newton-Euler vs Lagrange {checks["newton_euler_vs_lagrange_nm"]:.1e} N m, '
-                     f'energy drift {checks["energy"]["per_cycle_j"]:.2e} J/cycle (lossless RK4 '
-                     f'{checks["energy"]["dt_s"] * 1e3:g} ms), periodicity '
+                     f'energy drift {checks["energy"]["per_oscillation_j"]:.2e} J per oscillation '
+                     f'(max error {checks["energy"]["max_energy_error_j"]:.2e} J, '
+                     f'{checks["energy"]["oscillations"]:g} oscillations, lossless RK4 '
+                     f'{checks["energy"]["dt_s"] * 1e3:g} ms), open-loop periodicity '
                      f'{checks["periodicity"]["cycle_match_percent"]:.6f} %, RK4 vs adaptive '
                      f'reference {checks["rk4_vs_adaptive_reference"]["angle_error_rad"]:.1e} rad '
                      f'over {checks["rk4_vs_adaptive_reference"]["duration_s"]:g} s')
@@ -115,9 +137,10 @@ def _human_report(report):
 
 def _analyze(args):
     from .analysis import analyze
+    if not 36 <= args.samples <= 1_000_000:
+        raise ConfigError(f'--samples must be between 36 and 1000000 (got {args.samples})')
     dynamics = LinkageDynamics(_load(args.config))
-    if args.samples < 36:
-        raise ConfigError('--samples must be at least 36')
+    _warn(dynamics.linkage)
     report = analyze(dynamics, samples=args.samples, with_checks=not args.no_checks)
     if args.plot:
         from .plots import write_plots
@@ -137,9 +160,14 @@ def _simulate(args):
         raise ConfigError('--duration and --dt must be positive')
     if args.duration / args.dt > 5e7:
         raise ConfigError('--duration / --dt is above 5e7 steps')
-    if not (math.isfinite(args.initial_angle_deg) and math.isfinite(args.initial_speed_rad_s)):
-        raise ConfigError('initial state must be finite')
+    _bounded('--initial-angle-deg', args.initial_angle_deg, -MAX_INITIAL_ANGLE_DEG,
+             MAX_INITIAL_ANGLE_DEG, 'deg')
+    _bounded('--initial-speed-rad-s', args.initial_speed_rad_s, -MAX_INITIAL_SPEED,
+             MAX_INITIAL_SPEED, 'rad/s')
+    if args.every < 1:
+        raise ConfigError(f'--every must be at least 1 (got {args.every})')
     dynamics = LinkageDynamics(_load(args.config))
+    _warn(dynamics.linkage)
     kind, amplitude, frequency = _torque_profile(args.torque)
     result = simulate(dynamics, math.radians(args.initial_angle_deg), args.initial_speed_rad_s,
                       args.dt, round(args.duration / args.dt), kind, amplitude, frequency,
@@ -163,17 +191,21 @@ def _simulate(args):
 def _optimize(args):
     from .optimize import DesignLimits, optimise_lengths, size_counterweight, write_design
     base = _load(args.config)
+    for name in ('max_width', 'max_height', 'max_length', 'counterweight_distance'):
+        _bounded('--' + name.replace('_', '-'), getattr(args, name), 1e-3, 10.0, 'm')
     limits = DesignLimits(flexion_deg=args.flexion_deg, extension_deg=args.extension_deg,
                           min_transmission_deg=args.min_transmission_deg,
                           max_width=args.max_width, max_height=args.max_height,
                           max_length=args.max_length, objective=args.objective,
                           optimize_ground_angle=args.optimize_ground_angle)
-    if args.starts < 1:
-        raise ConfigError('--starts must be at least 1')
+    if not 1 <= args.starts <= 1000:
+        raise ConfigError(f'--starts must be between 1 and 1000 (got {args.starts})')
     result = optimise_lengths(base, limits, starts=args.starts, seed=args.seed)
     config, metrics = result.config, result.metrics
     print(f'{"FEASIBLE" if result.feasible else "INFEASIBLE"}: {result.starts} starts, '
-          f'{result.evaluations} evaluations, {result.seconds:.2f} s')
+          f'{result.evaluations} evaluations'
+          + (' (evaluation budget spent)' if result.budget_exhausted else '')
+          + f', seed {args.seed}, {result.seconds:.2f} s')
     print(f'lengths: crank {config.crank:.4f}, coupler {config.coupler:.4f}, rocker '
           f'{config.rocker:.4f}, ground {config.ground:.4f} m, ground angle '
           f'{math.degrees(config.ground_angle):.2f} deg')
@@ -204,7 +236,9 @@ def _optimize(args):
 
 def _paper(args):
     from .paper import compare, format_claims
-    claims = compare(_load(args.config))
+    config = _load(args.config)
+    _warn(LinkageDynamics(config).linkage)
+    claims = compare(config)
     if args.json:
         print(json.dumps([vars(claim) for claim in claims]))
     else:

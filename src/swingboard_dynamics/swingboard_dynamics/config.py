@@ -220,6 +220,61 @@ DEFAULTS = {
 }
 
 
+# Plausibility bounds of every numeric configuration value: (low, high, unit), by key path
+# (``*`` stands for any link or joint name). Beyond them the model is not a bed any more and
+# floating point goes with it (a 1e150 m link squares to inf, a 1e-160 m one underflows).
+PLAUSIBLE = {
+    'links.*': (1e-3, 10.0, 'm'),
+    'links.board_extension': (0.0, 10.0, 'm'),
+    'ground_angle_deg': (-360.0, 360.0, 'deg'),
+    'crank_speed_rad_s': (1e-3, 100.0, 'rad/s'),
+    'board_neutral_rocker_angle_deg': (-360.0, 360.0, 'deg'),
+    'gravity_m_s2': (0.0, 100.0, 'm/s^2'),
+    'mass_model.links.*.diameter': (1e-4, 1.0, 'm'),
+    'mass_model.links.*.inner_diameter': (0.0, 1.0, 'm'),
+    'mass_model.links.*.mass': (0.0, 1e3, 'kg'),
+    'mass_model.links.*.inertia': (0.0, 1e3, 'kg m^2'),
+    'mass_model.*.mass': (0.0, 1e3, 'kg'),            # board, load, counterweight
+    'mass_model.*.distance': (-10.0, 10.0, 'm'),
+    'mass_model.*.offset': (-10.0, 10.0, 'm'),
+    'mass_model.*.inertia': (0.0, 1e3, 'kg m^2'),
+    'mass_model.counterweight.angle_deg': (-360.0, 360.0, 'deg'),
+    'mass_model.motor.rotor_inertia': (0.0, 10.0, 'kg m^2'),
+    'mass_model.motor.rated_torque': (0.0, 1e4, 'N m'),
+    'mass_model.motor.peak_torque': (0.0, 1e4, 'N m'),
+    'mass_model.motor.max_speed_rpm': (0.0, 1e5, 'rpm'),
+    'mass_model.motor.rated_power_w': (0.0, 1e7, 'W'),
+    'mass_model.reducer.ratio': (1e-2, 1e4, ''),
+    'mass_model.reducer.efficiency': (0.0, 1.0, ''),
+    'mass_model.reducer.inertia': (0.0, 10.0, 'kg m^2'),
+    'mass_model.reducer.viscous_friction': (0.0, 1e3, 'N m s/rad'),
+    'mass_model.reducer.coulomb_friction': (0.0, 1e3, 'N m'),
+    'mass_model.damping.*': (0.0, 1e4, 'N m s/rad'),
+    'mass_model.coulomb.*': (0.0, 1e4, 'N m'),
+    'mass_model.friction_velocity_epsilon': (1e-9, 100.0, 'rad/s'),
+    'mass_model.spring.stiffness': (0.0, 1e7, 'N m/rad'),
+    'mass_model.spring.free_rocker_angle_deg': (-360.0, 360.0, 'deg'),
+}
+MAX_CENTRE_OF_MASS = 10.0  # m, |along| and |perpendicular| of a link's explicit centre of mass
+
+
+def plausible_bounds(key):
+    """(low, high, unit) of a configuration key path such as ``mass_model.links.crank.mass``."""
+    parts = key.split('.')
+    candidates = [key]
+    if len(parts) >= 3 and parts[:2] == ['mass_model', 'links']:
+        candidates.append('.'.join(parts[:2] + ['*'] + parts[3:]))
+    if len(parts) == 2 and parts[0] == 'links':
+        candidates.append('links.*')
+    if len(parts) == 3 and parts[0] == 'mass_model':
+        candidates.append('.'.join([parts[0], parts[1], '*']))
+        candidates.append('.'.join([parts[0], '*', parts[2]]))
+    for candidate in candidates:
+        if candidate in PLAUSIBLE:
+            return PLAUSIBLE[candidate]
+    raise AssertionError(f'no plausibility bounds for configuration key {key}')
+
+
 class _Reader:
     """Typed access to one mapping of the design file with key paths in error messages."""
 
@@ -243,15 +298,22 @@ class _Reader:
         return self.defaults[name]
 
     def number(self, name, minimum=None, positive=False, required=False, allow_none=False):
+        """The value of ``name`` as a float, checked finite, against ``minimum`` / ``positive``
+        and against the plausibility bounds of :data:`PLAUSIBLE` (message with the unit)."""
         value = self.raw(name, required)
         if value is None and allow_none:
             return None
+        low, high, unit = plausible_bounds(self._key(name))
+        shown = f' {unit}' if unit else ''
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-            raise ConfigError(f'{self._key(name)} must be a finite number (got {value!r})')
+            raise ConfigError(f'{self._key(name)} must be a finite number{shown} (got {value!r})')
         if positive and value <= 0.0:
-            raise ConfigError(f'{self._key(name)} must be > 0 (got {value!r})')
+            raise ConfigError(f'{self._key(name)} must be > 0{shown} (got {value!r})')
         if minimum is not None and value < minimum:
-            raise ConfigError(f'{self._key(name)} must be >= {minimum} (got {value!r})')
+            raise ConfigError(f'{self._key(name)} must be >= {minimum}{shown} (got {value!r})')
+        if not low <= value <= high:
+            raise ConfigError(f'{self._key(name)} = {value!r}{shown} is outside the plausible '
+                              f'range [{low:g}, {high:g}]{shown} of a rehabilitation bed')
         return float(value)
 
     def section(self, name, defaults=None):
@@ -277,6 +339,9 @@ def _link_body(reader, name):
                 or not all(isinstance(v, (int, float)) and not isinstance(v, bool)
                            and math.isfinite(v) for v in com)):
             raise ConfigError(f'{r._key("centre_of_mass")} must be [along, perpendicular] in m')
+        if max(abs(v) for v in com) > MAX_CENTRE_OF_MASS:
+            raise ConfigError(f'{r._key("centre_of_mass")} = {com!r} m is outside the plausible '
+                              f'range [-{MAX_CENTRE_OF_MASS:g}, {MAX_CENTRE_OF_MASS:g}] m')
         com = (float(com[0]), float(com[1]))
     return LinkBody(MATERIALS[material_name], diameter, inner,
                     r.number('mass', minimum=0.0, allow_none=True), com,

@@ -20,11 +20,12 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ._kernels import ARRAY, B_DRIVE, SCALAR, T_DRIVE
-from .config import PatientLoad
+from ._kernels import ARRAY, B_DRIVE, INDEX, SCALAR, T_DRIVE
+from .config import ConfigError, PatientLoad
 from .kinematics import Linkage
 
 _USE_CONFIG_LOAD = object()
+J_A = INDEX['J_A']
 
 
 class TorqueBreakdown(NamedTuple):
@@ -80,6 +81,25 @@ def parameter_tuple(config, load, linkage):
         config.reducer.coulomb_friction * ratio, config.spring.stiffness, free))
 
 
+def _check_mass_model(parameters):
+    """Raise :class:`ConfigError` when the equivalent crank inertia I_eq(q) (kg m^2) is not
+    positive at every crank angle: the forward dynamics divides by it.
+
+    Every term of I_eq is >= 0 (masses and inertias are >= 0), so J_A > 0 (crank, rotor and
+    reducer about A) settles it; otherwise it is checked over a revolution.
+    """
+    if parameters[J_A] > 0.0:
+        return
+    angles = np.linspace(0.0, 2.0 * math.pi, 720, endpoint=False)
+    with np.errstate(all='ignore'):
+        inertia = ARRAY[2](angles, parameters)[0]
+    if not (np.all(np.isfinite(inertia)) and float(np.min(inertia)) > 1e-12):
+        raise ConfigError(
+            'degenerate mass model: the equivalent inertia at the crank is '
+            f'{float(np.nanmin(inertia)):.3g} kg m^2 at some crank angle (it must be > 0): give '
+            'the motor rotor, the reducer or the links a mass or an inertia')
+
+
 class LinkageDynamics:
     """Inverse and forward dynamics of one design with one patient load.
 
@@ -97,6 +117,7 @@ class LinkageDynamics:
         if self.load is not None and not isinstance(self.load, PatientLoad):
             raise TypeError('load must be a PatientLoad or None')
         self.parameters = parameter_tuple(config, self.load, self.linkage)
+        _check_mass_model(self.parameters)
         self._crank_terms = SCALAR[2]
         self._potential = SCALAR[3]
         self._eps = config.friction_velocity_epsilon

@@ -63,6 +63,45 @@ def grashof_class(crank, coupler, rocker, ground, tolerance=1e-9):
     raise AssertionError('unreachable')
 
 
+CHANGE_POINT_MARGIN = 0.02       # warn when (p + q) - (s + l) < this fraction of l
+TRANSMISSION_MARGIN_DEG = 20.0   # warn when the transmission angle comes this close to 0 / 180
+
+
+def change_point_margin(crank, coupler, rocker, ground):
+    """Grashof margin ((p + q) - (s + l)) / l (dimensionless): 0 at a change point (the links
+    can line up and the branch is lost), negative for a non-Grashof linkage."""
+    s_, p_, q_, l_ = sorted((crank, coupler, rocker, ground))
+    return ((p_ + q_) - (s_ + l_)) / l_
+
+
+def transmission_extremes(crank, coupler, rocker, ground):
+    """(min, max) transmission angle of a crank-rocker, rad: at crank angles 0 and pi
+    (diagonal BD = ground -+ crank), closed form."""
+    def angle(diagonal):
+        return math.acos(max(-1.0, min(1.0, (coupler ** 2 + rocker ** 2 - diagonal ** 2)
+                                       / (2.0 * coupler * rocker))))
+    first, second = angle(ground - crank), angle(ground + crank)
+    return min(first, second), max(first, second)
+
+
+def design_warnings(crank, coupler, rocker, ground):
+    """Warnings (list of str) for a closing crank-rocker that passes within
+    :data:`CHANGE_POINT_MARGIN` of a change point or whose transmission angle comes within
+    :data:`TRANSMISSION_MARGIN_DEG` of 0 or 180 deg (the rocker then barely responds to the
+    crank and joint forces grow as 1 / sin(transmission angle))."""
+    found = []
+    margin = change_point_margin(crank, coupler, rocker, ground)
+    if margin < CHANGE_POINT_MARGIN:
+        found.append(f'the design passes within {margin * 100:.3g} % of a change point ((p + q) '
+                     f'- (s + l) over the longest link; warning below '
+                     f'{CHANGE_POINT_MARGIN * 100:g} %): coupler and rocker nearly line up')
+    low, high = (math.degrees(v) for v in transmission_extremes(crank, coupler, rocker, ground))
+    if low < TRANSMISSION_MARGIN_DEG or high > 180.0 - TRANSMISSION_MARGIN_DEG:
+        found.append(f'transmission angle {low:.1f} .. {high:.1f} deg comes within '
+                     f'{TRANSMISSION_MARGIN_DEG:g} deg of 0 or 180 deg: poor force transmission')
+    return found
+
+
 class Pose(NamedTuple):
     """Linkage position at one crank angle (angles rad from the ground line, points m in the
     frame at A)."""
@@ -100,6 +139,12 @@ class Linkage:
     ------
     ConfigError
         The linkage cannot close, or is not a crank-rocker (the crank must turn fully).
+
+    Attributes
+    ----------
+    warnings : list of str
+        :func:`design_warnings` of the design (near a change point, transmission angle near
+        0 / 180 deg); reported by ``swingboard-analyze`` on stderr.
     """
 
     def __init__(self, config):
@@ -116,6 +161,8 @@ class Linkage:
         neutral = config.board_neutral_rocker_angle
         self.neutral_rocker_angle = (0.5 * (self.rocker_min + self.rocker_max)
                                      if neutral is None else neutral)
+        self.warnings = design_warnings(config.crank, config.coupler, config.rocker,
+                                        config.ground)
 
     # -- position -------------------------------------------------------------------------
     def _angles(self, crank_angle):

@@ -1,13 +1,22 @@
 """Link-length optimisation for target board flexion/extension, and counterweight sizing.
 
-Variables: crank, coupler, rocker, ground lengths (m) and optionally the ground inclination.
-Constraints: Grashof crank-rocker with a margin, rocker swing = flexion + extension, the
+Variables: crank, coupler, rocker, ground lengths (m) and optionally the ground inclination
+(rad). Constraints: Grashof crank-rocker with a margin, rocker swing = flexion + extension, the
 transmission angle inside [gamma_min, 180 - gamma_min], link lengths and a space envelope, and
-limits on the board point E's speed, acceleration and jerk at the design's crank speed.
-Objective: peak (default) or RMS crank torque over a revolution at the crank speed. SLSQP from
-several seeded starts (multistart); the best feasible result wins, and if none is feasible the
-report says which constraints the best attempt violates. The board neutral of the result is set
-so that the swing splits into the requested flexion and extension.
+limits on the board point E's speed, acceleration and jerk at the design's crank speed, imposed
+at every sampled crank angle (smooth in the lengths, unlike their maxima).
+
+Objective: peak (default) or RMS crank torque over a revolution at the crank speed. The peak is
+written in epigraph form: minimise an extra variable s subject to -s <= tau_i(x) <= s at every
+sample i, so SLSQP (with finite-difference gradients) sees only smooth functions instead of the
+kinks of max|tau|. The RMS is smooth as it is.
+
+Reproducible: the work is bounded by the number of starts and of model evaluations (never by
+wall time), so the same seed gives the same design on any machine. The base design is checked
+first (it must close, be a crank-rocker and have a valid mass model). The best feasible result
+wins; if none is feasible the report says which constraints the best attempt violates. The
+board neutral of the result is set so that the swing splits into the requested flexion and
+extension.
 """
 
 import dataclasses
@@ -19,8 +28,8 @@ import numpy as np
 from ._kernels import M3X, M3Y
 from .config import ConfigError, save_config
 from .dynamics import LinkageDynamics
-from .kinematics import Linkage, grashof_class
-from .analysis import constant_speed_motion, point_metrics
+from .kinematics import Linkage, grashof_class, transmission_extremes
+from .analysis import constant_speed_motion, point_kinematics, point_metrics
 
 
 @dataclasses.dataclass(frozen=True)
@@ -69,35 +78,45 @@ def _design(base, x, limits):
     return dataclasses.replace(base, **changes)
 
 
-def transmission_extremes(crank, coupler, rocker, ground):
-    """(min, max) transmission angle, rad: at crank angles 0 and pi (closed form)."""
-    def angle(diagonal):
-        return math.acos(max(-1.0, min(1.0, (coupler ** 2 + rocker ** 2 - diagonal ** 2)
-                                       / (2.0 * coupler * rocker))))
-    first, second = angle(ground - crank), angle(ground + crank)
-    return min(first, second), max(first, second)
+SCALAR_CONSTRAINTS = ('grashof crank-rocker margin', 'swing above target - tolerance',
+                      'swing below target + tolerance', 'min transmission angle',
+                      'max transmission angle', 'envelope width', 'envelope height')
+SAMPLED_CONSTRAINTS = ('board speed', 'board acceleration', 'board jerk')
+
+
+class _Budget(Exception):
+    """The evaluation budget is spent."""
 
 
 class _Evaluator:
-    """Constraint values (>= 0 feasible) and objective of a design vector, cached per x."""
+    """Constraint values (>= 0 feasible), crank torque samples and objective of a length
+    vector, cached per x; counts model evaluations against ``max_evaluations``."""
 
-    def __init__(self, base, limits, samples):
-        self.base, self.limits = base, limits
+    def __init__(self, base, limits, samples, max_evaluations):
+        self.base, self.limits, self.samples = base, limits, samples
         self.motion = constant_speed_motion(base.crank_speed, samples)
+        self.max_evaluations = max_evaluations
         self._cache = {}
         self.evaluations = 0
+        self.size = len(SCALAR_CONSTRAINTS) + len(SAMPLED_CONSTRAINTS) * samples
 
     def names(self):
-        return ['grashof crank-rocker margin', 'swing above target - tolerance',
-                'swing below target + tolerance', 'min transmission angle',
-                'max transmission angle', 'envelope width', 'envelope height', 'board speed',
-                'board acceleration', 'board jerk']
+        """One name per constraint entry (the sampled ones repeat per crank angle)."""
+        return list(SCALAR_CONSTRAINTS) + [name for name in SAMPLED_CONSTRAINTS
+                                           for _ in range(self.samples)]
 
     def __call__(self, x):
-        key = tuple(np.round(x, 12))
+        key = tuple(np.round(np.asarray(x, dtype=float), 12))
         if key not in self._cache:
+            if self.evaluations >= self.max_evaluations:
+                raise _Budget()
             self._cache[key] = self._evaluate(np.asarray(x, dtype=float))
         return self._cache[key]
+
+    def _invalid(self, grashof):
+        constraints = np.full(self.size, -1.0)
+        constraints[0] = grashof
+        return constraints, np.zeros(self.samples), math.inf, None
 
     def _evaluate(self, x):
         self.evaluations += 1
@@ -105,54 +124,58 @@ class _Evaluator:
         a, b, c, d = x[:4]
         lengths = sorted((a, b, c, d))
         s, l, p, q = lengths[0], lengths[3], lengths[1], lengths[2]
-        grashof = ((p + q) - (s + l) - lim.grashof_margin * l) / l
-        shortest_is_crank = min(b, c, d) - a
-        constraints = np.full(10, -1.0)
-        constraints[0] = min(grashof, shortest_is_crank / l)
-        if constraints[0] < 0.0:
-            return constraints, math.inf, None
+        grashof = min(((p + q) - (s + l) - lim.grashof_margin * l) / l, (min(b, c, d) - a) / l)
+        if grashof < 0.0:
+            return self._invalid(grashof)
         try:
             config = _design(self.base, x, lim)
             kind = grashof_class(config.crank, config.coupler, config.rocker, config.ground)
             if kind != 'crank-rocker':
-                return constraints, math.inf, None
+                return self._invalid(min(grashof, -1e-3))
             dynamics = LinkageDynamics(config)
         except (ValueError, ConfigError):
-            return constraints, math.inf, None
+            return self._invalid(min(grashof, -1e-3))
         linkage = dynamics.linkage
         swing = math.degrees(linkage.rocker_swing)
         target = lim.flexion_deg + lim.extension_deg
         gamma_min, gamma_max = (math.degrees(v) for v in transmission_extremes(a, b, c, d))
-        t, qs, qd, qdd = self.motion
+        _, qs, qd, qdd = self.motion
         cycle = linkage.cycle(qs)
         board = point_metrics(linkage, cycle, qd, qdd, 'E')
+        _, velocity, acceleration, jerk = point_kinematics(linkage, cycle, qd, qdd, 'E')
         points = np.concatenate([[0.0, config.ground * np.exp(1j * config.ground_angle)],
                                  cycle['B'], cycle['C'], cycle['E']])
         width = float(np.ptp(points.real))
         height = float(np.ptp(points.imag))
-        constraints[1:] = [
+        constraints = np.concatenate([[
+            grashof,
             (swing - (target - lim.swing_tolerance_deg)) / target,
             ((target + lim.swing_tolerance_deg) - swing) / target,
             (gamma_min - lim.min_transmission_deg) / 90.0,
             ((180.0 - lim.min_transmission_deg) - gamma_max) / 90.0,
             (lim.max_width - width) / lim.max_width,
-            (lim.max_height - height) / lim.max_height,
-            (lim.max_board_speed - board['peak_speed_m_s']) / lim.max_board_speed,
-            (lim.max_board_accel - board['peak_accel_m_s2']) / lim.max_board_accel,
-            (lim.max_board_jerk - board['peak_jerk_m_s3']) / lim.max_board_jerk,
-        ]
+            (lim.max_height - height) / lim.max_height],
+            (lim.max_board_speed - np.abs(velocity)) / lim.max_board_speed,
+            (lim.max_board_accel - np.abs(acceleration)) / lim.max_board_accel,
+            (lim.max_board_jerk - np.abs(jerk)) / lim.max_board_jerk])
         torque = dynamics.inverse_dynamics(qs, qd, qdd).total
         objective = (float(np.max(np.abs(torque))) if lim.objective == 'peak-torque'
                      else float(np.sqrt(np.mean(torque ** 2))))
+        if not (np.all(np.isfinite(constraints)) and np.all(np.isfinite(torque))):
+            return self._invalid(-1e-3)
         metrics = {'swing_deg': swing, 'transmission_min_deg': gamma_min,
                    'transmission_max_deg': gamma_max, 'envelope_m': (width, height),
                    'board': board, 'objective_nm': objective}
-        return constraints, objective, metrics
+        return constraints, torque, objective, metrics
 
 
 @dataclasses.dataclass
 class OptimisationResult:
-    """Outcome of :func:`optimise_lengths`."""
+    """Outcome of :func:`optimise_lengths`.
+
+    ``starts`` and ``evaluations`` are the work done (bounded by the arguments, not by time);
+    ``seconds`` is the wall time, reported only.
+    """
 
     feasible: bool
     config: object            # LinkageConfig of the best design found
@@ -161,71 +184,151 @@ class OptimisationResult:
     starts: int
     evaluations: int
     seconds: float
+    budget_exhausted: bool = False
 
 
-def optimise_lengths(base, limits, starts=8, seed=1, samples=180, max_seconds=4.5):
+def validate_base(base):
+    """Check the base design before optimising from it.
+
+    Raises
+    ------
+    ConfigError
+        The base design cannot close, is not a crank-rocker, or its mass model is degenerate
+        (the message says which; nothing is optimised or written).
+    """
+    try:
+        return LinkageDynamics(base)
+    except ConfigError as error:
+        raise ConfigError(f'base design rejected before optimising: {error}') from None
+
+
+def optimise_lengths(base, limits, starts=8, seed=1, samples=180, max_evaluations=4000,
+                     max_iterations=60):
     """Multistart SLSQP over the link lengths (and the ground angle if asked).
 
     Parameters
     ----------
     base : LinkageConfig
-        Supplies the mass model, crank speed, board extension and fixed ground angle.
+        Supplies the mass model, crank speed, board extension and fixed ground angle; it is
+        validated first (:func:`validate_base`) and is the first start.
     limits : DesignLimits
     starts : int
-        Number of seeded random starts (the base design is always tried first).
+        Number of starts: the base design, then seeded uniform random ones.
+    seed : int
+        Seed of the random starts. The same seed gives the same design on any machine (the
+        work is bounded by ``starts``, ``max_evaluations`` and ``max_iterations`` only).
+    samples : int
+        Crank angles per revolution where torque and board limits are imposed.
+    max_evaluations : int
+        Budget of model evaluations (one = kinematics + inverse dynamics of a revolution) over
+        all starts; a start that hits it ends with the best point it had evaluated.
+    max_iterations : int
+        SLSQP iterations per start.
+
+    Returns
+    -------
+    OptimisationResult
     """
     from scipy.optimize import minimize
 
+    validate_base(base)
     began = time.perf_counter()
-    evaluate = _Evaluator(base, limits, samples)
+    evaluate = _Evaluator(base, limits, samples, max_evaluations)
     low, high = limits.min_length, limits.max_length
     bounds = [(low, high)] * 4
     x0 = [base.crank, base.coupler, base.rocker, base.ground]
     if limits.optimize_ground_angle:
         bounds.append((-math.pi / 2, math.pi / 2))
         x0.append(base.ground_angle)
+    n = len(bounds)
     rng = np.random.default_rng(seed)
     candidates = [np.clip(x0, [b[0] for b in bounds], [b[1] for b in bounds])]
     while len(candidates) < starts:
         x = np.array([rng.uniform(*b) for b in bounds])
         x[0] = rng.uniform(low, min(x[1:4]) * 0.9 if min(x[1:4]) * 0.9 > low else low * 1.01)
         candidates.append(x)
-    constraint = {'type': 'ineq', 'fun': lambda x: evaluate(x)[0]}
-    scale = max(abs(evaluate(candidates[0])[1]), 1.0) if math.isfinite(evaluate(candidates[0])[1]) else 1.0
+    base_value = evaluate(candidates[0])[2]
+    scale = max(abs(base_value), 1.0) if math.isfinite(base_value) else 1.0
+    peak = limits.objective == 'peak-torque'
 
-    def objective(x):
-        value = evaluate(x)[1]
-        return value / scale if math.isfinite(value) else 1e6
+    if peak:  # epigraph: z = (x, s), minimise s with -s <= tau_i(x) <= s
+        def objective(z):
+            return z[n]
 
+        def objective_gradient(z):
+            gradient = np.zeros(n + 1)
+            gradient[n] = 1.0
+            return gradient
+
+        def constraints(z):
+            cons, torque, _, _ = evaluate(z[:n])
+            return np.concatenate([cons, z[n] - torque / scale, z[n] + torque / scale])
+    else:
+        def objective(z):
+            value = evaluate(z)[2]
+            return value / scale if math.isfinite(value) else 1e6
+        objective_gradient = None
+
+        def constraints(z):
+            return evaluate(z)[0]
+
+    def start_point(x):
+        if not peak:
+            return np.asarray(x, dtype=float)
+        torque = evaluate(x)[1]
+        return np.append(x, float(np.max(np.abs(torque))) / scale)
+
+    def rank(x):
+        cons, _, value, _ = evaluate(x)
+        violation = float(np.sum(np.minimum(cons, 0.0) ** 2))
+        return (violation > 1e-10, violation, value)
+
+    variable_bounds = bounds + ([(0.0, None)] if peak else [])
     best = None
     used = 0
+    exhausted = False
     for x_start in candidates:
-        if time.perf_counter() - began > max_seconds:
+        if evaluate.evaluations >= max_evaluations:
+            exhausted = True
             break
         used += 1
+        tried = [np.asarray(x_start, dtype=float)]
         try:
-            found = minimize(objective, x_start, method='SLSQP', bounds=bounds,
-                             constraints=[constraint], options={'maxiter': 60, 'ftol': 1e-6})
-            x = found.x
+            found = minimize(objective, start_point(x_start), jac=objective_gradient,
+                             method='SLSQP', bounds=variable_bounds,
+                             constraints=[{'type': 'ineq', 'fun': constraints}],
+                             options={'maxiter': max_iterations, 'ftol': 1e-7})
+            tried.append(np.asarray(found.x[:n], dtype=float))
+        except _Budget:
+            exhausted = True
         except (ValueError, ArithmeticError):
-            continue
-        cons, value, metrics = evaluate(x)
-        violation = float(np.sum(np.minimum(cons, 0.0) ** 2))
-        rank = (violation > 1e-10, violation, value)
-        if best is None or rank < best[0]:
-            best = (rank, x, cons, value, metrics)
+            pass
+        for x in tried:
+            try:
+                candidate = (rank(x), x)
+            except _Budget:
+                continue
+            if best is None or candidate[0] < best[0]:
+                best = candidate
+        if exhausted:
+            break
     if best is None:
         raise ConfigError('optimisation found no closing crank-rocker design within the bounds')
-    _, x, cons, value, metrics = best
+    _, x = best
+    cons, _, value, metrics = evaluate._cache[tuple(np.round(x, 12))]
     config = _design(base, x, limits)
-    violations = [(name, float(-v)) for name, v in zip(evaluate.names(), cons) if v < -1e-6]
+    worst = {}
+    for name, amount in zip(evaluate.names(), cons):
+        if amount < -1e-6:
+            worst[name] = max(worst.get(name, 0.0), float(-amount))
+    violations = list(worst.items())
     if metrics is not None:
         linkage = Linkage(config)
         neutral = linkage.rocker_min + math.radians(limits.extension_deg)
         config = dataclasses.replace(config, board_neutral_rocker_angle=neutral,
                                      source='<optimised>')
     return OptimisationResult(not violations, config, metrics or {}, violations, used,
-                              evaluate.evaluations, time.perf_counter() - began)
+                              evaluate.evaluations, time.perf_counter() - began, exhausted)
 
 
 def size_counterweight(dynamics, distance=0.10, max_mass=None, samples=360):

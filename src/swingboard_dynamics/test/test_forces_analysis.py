@@ -151,7 +151,8 @@ def test_numerical_checks_are_tight(report):
     checks = report['checks']
     assert checks['loop_closure_residual_m'] < 1e-12
     assert checks['newton_euler_vs_lagrange_nm'] < 1e-11
-    assert checks['energy']['per_cycle_j'] < 1e-4 * checks['energy']['initial_energy_j']
+    assert checks['energy']['per_oscillation_j'] < 1e-4 * checks['energy']['initial_energy_j']
+    assert checks['energy']['max_energy_error_j'] < 1e-3 and checks['energy']['oscillations'] >= 2
     assert checks['periodicity']['cycle_match_percent'] > 99.999
     assert checks['rk4_vs_adaptive_reference']['angle_error_rad'] < 1e-4
 
