@@ -24,7 +24,7 @@ import time
 
 from lifecycle_msgs.msg import State, Transition
 from lifecycle_msgs.srv import ChangeState, GetState
-from swingboard_common import names
+from swingboard_common import names, safety_auth
 from swingboard_common.qos import CONTROL, LATCHED, STATUS
 from swingboard_msgs.msg import ControllerState, SafetyStatus, SessionStatus
 from swingboard_msgs.srv import Command
@@ -132,6 +132,12 @@ class Session:
             + [f"cycles:={self.args.cycles}"]
             + ([f"course_id:={json.dumps(self.args.course_id)}"] if getattr(self.args, "course_id", None) else []),
         }
+        # The bed's safety key (mode 0600): the safety heartbeat and SessionStatus are authenticated.
+        key = self.run_dir / safety_auth.KEY_FILE_NAME
+        if not key.exists():
+            safety_auth.create_key_file(self.run_dir)
+        for node in (names.SAFETY_MONITOR, names.DRIVER, names.CONTROLLER, names.TRAJECTORY_GENERATOR):
+            defaults.setdefault(node, []).append(f"safety_key_file:={key}")
         # The simulated bed runs on a shared computer: its timing tolerances (config/sim_timing.yaml).
         timing = [str(config_dir / "sim_timing.yaml")] if backend != "socketcan" else []
         for node in self.nodes:

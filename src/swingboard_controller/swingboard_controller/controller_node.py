@@ -26,6 +26,7 @@ from std_msgs.msg import String
 from swingboard_common import names, qos
 from swingboard_common.entry import run_node
 from swingboard_common.parameters import ParameterSpec, declare_parameters, validate_choices
+from swingboard_common.safety_auth import SafetyKeyError, StatusAuthenticator, key_from_parameter
 from swingboard_common.session_limits import FixedLimit, SessionLimits
 from swingboard_dynamics import ConfigError, LinkageDynamics, PatientLoad, default_config, load_config
 from swingboard_msgs.msg import (BoardState, ControllerState, LoadEstimate, SafetyStatus, SessionStatus,
@@ -83,6 +84,9 @@ PARAMETERS = [
                   "measured torque or the commanded one", choices=INTERACTION_SOURCES),
     ParameterSpec("load_reversal_enabled", True, "request a load reversal on sustained resistance"),
     ParameterSpec("load_estimate_period", 0.1, "s, period of LoadEstimate", 0.01, 10.0, read_only=True),
+    ParameterSpec("safety_key_file", "", "path of the bed's safety key (swingboard-session creates it, "
+                  "mode 0600): only SafetyStatus and SessionStatus authenticated with it are taken; "
+                  "empty = authentication off (development only)", read_only=True),
 ]
 SPECS = {spec.name: spec for spec in PARAMETERS}
 # Fixed while a session runs (swingboard_common.session_limits): narrowing allowed, widening refused.
@@ -171,8 +175,12 @@ class ControllerNode(Node):
         self.create_subscription(TherapySetpoint, names.SETPOINT, self._on_setpoint, qos.CONTROL_LATEST)
         self.create_subscription(SafetyStatus, names.SAFETY_STATUS, self._on_safety, qos.STATUS)
         self._session_limits = SessionLimits(FIXED_IN_SESSION)
-        self.create_subscription(SessionStatus, names.SESSION_STATUS,
-                                 lambda m: self._session_limits.observe_session(m.state), qos.LATCHED)
+        try:
+            key = key_from_parameter(self._values["safety_key_file"])
+        except SafetyKeyError as error:
+            raise ValueError(str(error)) from None
+        self._safety_auth, self._session_auth = StatusAuthenticator(key), StatusAuthenticator(key)
+        self.create_subscription(SessionStatus, names.SESSION_STATUS, self._on_session_status, qos.LATCHED)
         self._reversal_client = self.create_client(Command, names.LOAD_REVERSAL)
         self.create_timer(self._values["watchdog_period"], self._watchdog)
         self.create_timer(self._values["load_estimate_period"], self._publish_estimate)
@@ -257,7 +265,17 @@ class ControllerNode(Node):
             self._event(f"controller: profile {msg.profile}: nominal load {load.mass:.2f} kg at "
                         f"{load.distance:.3f} m")
 
+    def _on_session_status(self, msg: SessionStatus) -> None:
+        if self._session_auth.accept_session(msg):
+            self._session_limits.observe_session(msg.state)
+        elif self._session_auth.rejected == 1:
+            self._event("controller: a SessionStatus that is not authentic was ignored (reported once)")
+
     def _on_safety(self, msg: SafetyStatus) -> None:
+        if not self._safety_auth.accept_safety(msg):      # forged or replayed: not from our monitor
+            if self._safety_auth.rejected == 1:
+                self._event("controller: a SafetyStatus that is not authentic was ignored (reported once)")
+            return
         received = time.monotonic()
         changed_at = received if msg.sequence != self._last_sequence else (
             self._safety[3] if self._safety else None)

@@ -27,6 +27,7 @@ from swingboard_common import names, qos
 from swingboard_common.entry import run_node
 from swingboard_common.intake import TakenByThread, taken_by_thread
 from swingboard_common.parameters import ParameterSpec, declare_parameters, validate_parameters
+from swingboard_common.safety_auth import SafetyKeyError, StatusAuthenticator, key_from_parameter, sign_safety
 from swingboard_controller.safety_checks import LEVEL_OK, LEVEL_STOP, LEVEL_WARN
 from swingboard_controller.safety_monitor import (LIMIT_DEFINITIONS, LIMITS_BY_NAME, BoardSample, SafetyLimits,
                                                   SafetyMonitor, SetpointSample, TorqueSample,
@@ -45,6 +46,9 @@ BASE_SPECS = (
                   "default_config()", read_only=True),
     ParameterSpec("patient_mass", -1.0, "kg, patient load at the board for the interaction torque model; "
                   "-1 = the linkage design's load", -1.0, 50.0, read_only=True),
+    ParameterSpec("safety_key_file", "", "path of the bed's safety key (swingboard-session creates it, "
+                  "mode 0600): SafetyStatus is signed with it and only SessionStatus authenticated with "
+                  "it is taken; empty = authentication off (development only)", read_only=True),
     ParameterSpec("patient_com_distance", 0.40, "m, patient load centre of mass from D along the rocker "
                   "(used when patient_mass >= 0)", 0.0, 2.0, read_only=True),
 )
@@ -105,6 +109,11 @@ class SafetyMonitorNode(Node):
         super().__init__(names.SAFETY_MONITOR, context=context, **kwargs)
         self._now = clock
         base = declare_parameters(self, BASE_SPECS)
+        try:
+            self._key = key_from_parameter(base["safety_key_file"])
+        except SafetyKeyError as error:
+            raise ValueError(str(error)) from None
+        self._session_auth = StatusAuthenticator(self._key)
         hard = declare_parameters(self, hard_limit_specs())
         hard_limits = validate_hard_limits({name[len("hard_"):]: value for name, value in hard.items()})
         values = declare_parameters(self, limit_specs(hard_limits))
@@ -188,6 +197,11 @@ class SafetyMonitorNode(Node):
         self._guarded("hand switch", lambda now: self.monitor.hand_switch(bool(message.data), now))
 
     def _on_session_status(self, message: SessionStatus) -> None:
+        if not self._session_auth.accept_session(message):   # forged or replayed: it unlocks nothing
+            if self._session_auth.rejected == 1:
+                self._events_publisher.publish(String(data="safety_monitor: a SessionStatus that is not "
+                                                           "authentic was ignored (reported once)"))
+            return
         self._guarded("session status", lambda now: self.monitor.session(message.state, now, message.state_name))
 
     def _on_emergency_stop(self, request: Command.Request, response: Command.Response) -> Command.Response:
@@ -251,6 +265,7 @@ class SafetyMonitorNode(Node):
             message.active_faults.append(fault)
         self._sequence += 1
         message.sequence = self._sequence
+        sign_safety(self._key, message)
         self._status_publisher.publish(message)
         self._published = (verdict.level, verdict.stop_category, verdict.latched)
 

@@ -25,6 +25,7 @@ from std_msgs.msg import String
 from swingboard_common import names, qos
 from swingboard_common.entry import run_node
 from swingboard_common.parameters import ParameterSpec, declare_parameters, validate_parameters
+from swingboard_common.safety_auth import SafetyKeyError, StatusAuthenticator, key_from_parameter, sign_session
 from swingboard_controller import session as sm
 from swingboard_controller.therapy_profiles import (PROFILES, READ_ONLY, SETTINGS, PresetError,
                                                     TherapySettings, for_profile, load_preset)
@@ -42,6 +43,9 @@ NODE_SPECS = (
                   read_only=True),
     ParameterSpec("presets_directory", "", "directory of preset YAML files; empty = "
                   "$SWINGBOARD_ROOT/config/presets", read_only=True),
+    ParameterSpec("safety_key_file", "", "path of the bed's safety key (swingboard-session creates it, "
+                  "mode 0600): SessionStatus is signed with it and only SafetyStatus authenticated with "
+                  "it is taken; empty = authentication off (development only)", read_only=True),
     ParameterSpec("preset", "", "load a therapist preset (file name in presets_directory, without .yaml, "
                   "or a path); refused while a session runs; empty = none"),
     ParameterSpec("course_id", "", "patient/course id the user chooses (no personal data): recorded with "
@@ -68,6 +72,12 @@ class TrajectoryGeneratorNode(Node):
         super().__init__(names.TRAJECTORY_GENERATOR, context=context, **kwargs)
         self._now = clock
         self._base = declare_parameters(self, NODE_SPECS)
+        try:
+            self._key = key_from_parameter(self._base["safety_key_file"])
+        except SafetyKeyError as error:
+            raise ValueError(str(error)) from None
+        self._safety_auth = StatusAuthenticator(self._key)
+        self._status_sequence = 0
         specs = setting_specs(TherapySettings())
         profile = declare_parameters(self, [spec for spec in specs if spec.name == "profile"])["profile"]
         if profile not in PROFILES:
@@ -122,6 +132,11 @@ class TrajectoryGeneratorNode(Node):
         self._guarded("board state", lambda: self.session.observe_board(message.crank_angle))
 
     def _on_safety_status(self, message: SafetyStatus) -> None:
+        if not self._safety_auth.accept_safety(message):  # forged or replayed: not from our monitor
+            if self._safety_auth.rejected == 1:
+                self._events_publisher.publish(String(data=f"{names.TRAJECTORY_GENERATOR}: a SafetyStatus that "
+                                                           "is not authentic was ignored (reported once)"))
+            return
         self._safety_stamp = self._now()
         stop = message.level == SafetyStatus.LEVEL_STOP
         reason = "; ".join(fault.text or fault.name for fault in message.active_faults) or "STOP"
@@ -223,6 +238,9 @@ class TrajectoryGeneratorNode(Node):
                                 remaining=status.remaining, range_flexion=status.range_flexion,
                                 range_extension=status.range_extension, last_event=status.last_event)
         message.header.stamp = self.get_clock().now().to_msg()
+        self._status_sequence += 1
+        message.sequence = self._status_sequence
+        sign_session(self._key, message)
         self._status_publisher.publish(message)
         self._flush_events()
 

@@ -18,6 +18,7 @@ from std_msgs.msg import String
 from std_srvs.srv import Trigger
 from swingboard_common import names, qos
 from swingboard_common.entry import run_node
+from swingboard_common.safety_auth import SafetyKeyError, StatusAuthenticator, key_from_parameter
 from swingboard_common.parameters import ParameterSpec, declare_parameters, validate_choices
 from swingboard_msgs.msg import BoardState, SafetyStatus, TherapySetpoint, TorqueCommand
 from swingboard_msgs.srv import Command
@@ -52,6 +53,9 @@ SPECS = [
     ParameterSpec("eds_file", "", "drive EDS; empty = the installed swingboard_drive.eds"),
     ParameterSpec("candump_log", "", "path of a candump-format log of every frame, inside run_directory "
                   "(a relative path is taken from there); empty = off"),
+    ParameterSpec("safety_key_file", "", "path of the bed's safety key (swingboard-session creates it, "
+                  "mode 0600): only SafetyStatus authenticated with it counts; empty = authentication "
+                  "off (development only)", read_only=True),
     ParameterSpec("run_directory", "", "directory the driver may write into (candump_log); empty = the "
                   "working directory; swingboard-session passes its run directory", read_only=True),
     ParameterSpec("drive_node_id", 2, "CANopen node id of the drive", 1, 127),
@@ -106,6 +110,10 @@ class DriverNode(LifecycleNode):
         problem = check_paths(self.values)
         if problem:                 # refused at start, not only at configure
             raise ValueError(problem)
+        try:
+            self._safety_auth = StatusAuthenticator(key_from_parameter(self.values["safety_key_file"]))
+        except SafetyKeyError as error:
+            raise ValueError(str(error)) from None
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._stack = None
         self._master: DriveMaster | None = None
@@ -327,6 +335,11 @@ class DriverNode(LifecycleNode):
             self._gate.update_command(msg.torque, time.monotonic(), _seconds(msg.header.stamp), msg.torque_off)
 
     def _on_safety_status(self, msg: SafetyStatus):
+        if not self._safety_auth.accept_safety(msg):      # forged or replayed: not from our monitor
+            if self._safety_auth.rejected == 1:
+                self.get_logger().error("a SafetyStatus that is not authentic was ignored (reported once)")
+                self._event("driver: a SafetyStatus that is not authentic was ignored (reported once)")
+            return
         if self._gate is not None:
             self._gate.update_safety(msg.level, msg.stop_category, msg.sequence, time.monotonic(),
                                      _seconds(msg.header.stamp))

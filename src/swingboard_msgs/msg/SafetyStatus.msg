@@ -18,3 +18,6 @@ uint8 stop_category
 bool latched                       # STOP latched until an explicit reset
 Fault[] active_faults
 uint64 sequence
+# HMAC-SHA256 (hex) over sequence, stamp, level, stop_category and latched with the bed's key
+# (swingboard_common.safety_auth); torque consumers take only a status whose auth verifies.
+string auth

@@ -20,3 +20,8 @@ float64 remaining                  # s, estimated; -1 when unknown
 float64 range_flexion              # rad, current flexion end (board angle from neutral)
 float64 range_extension            # rad, current extension end (negative board angle)
 string last_event
+uint64 sequence                    # increases with every message
+# HMAC-SHA256 (hex) over sequence, stamp and state with the bed's key (swingboard_common.safety_auth):
+# the safety monitor and the controller take the session state (which gates widening a limit) only
+# from an authentic status.
+string auth
