@@ -43,7 +43,7 @@ figcaption{color:var(--muted);font-size:.88em}
 footer{color:var(--muted);font-size:.8em;margin-top:2em;border-top:1px solid var(--line);padding-top:.4em}
 @page{size:A4;margin:14mm}
 @media print{body{margin:0;max-width:none;font-size:10pt;padding:0}
- h2{break-after:avoid}tr,figure,.outcome{break-inside:avoid}
+ h2{break-after:avoid}tr,figure,.outcome{break-inside:avoid}table{font-size:8pt}th,td{padding:.15em .3em}
  summary{color:#202124}.screen{display:none}figure img{border:none}
  section.plots{break-before:page}}
 """

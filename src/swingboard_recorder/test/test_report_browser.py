@@ -96,3 +96,41 @@ def test_the_report_and_the_course_page_render_in_chromium(therapy_bag, tmp_path
     # the DOM as the browser built it holds the four sessions' outcome lines
     dom = chromium(course_out / "index.html", tmp_path / "profile-dom", "--dump-dom").stdout
     assert dom.count("<tr") >= 5 and "Stopped at cycle 2 of 3" in dom and "Completed 3 of 3 cycles" in dom
+
+    print_layout([(bags[3]["directory"] / "report" / "index.html", shots / "report-fault-print.png"),
+                  (course_out / "index.html", shots / "course-print.png")], tmp_path)
+
+
+def print_layout(pages, tmp_path) -> None:
+    """Each page with the print style at A4 width (chromedriver): nothing wider than the paper.
+
+    The screenshots (``*-print.png``) show the pages as they print, collapsed sections open.
+    """
+    selenium = pytest.importorskip("selenium", reason="selenium drives chromium for the print layout")
+    from selenium import webdriver
+    from selenium.webdriver.chrome.options import Options
+    from selenium.webdriver.chrome.service import Service
+
+    driver_path = shutil.which("chromedriver")
+    if driver_path is None:
+        pytest.skip("chromedriver not installed (Debian package chromium-driver)")
+    options = Options()
+    options.binary_location = CHROMIUM
+    a4 = 794   # CSS px of A4's 210 mm
+    for argument in ("--headless=new", "--no-sandbox", "--disable-gpu", "--hide-scrollbars",
+                     "--disable-dev-shm-usage", f"--window-size={a4},2800", f"--user-data-dir={tmp_path / 'profile-print'}"):
+        options.add_argument(argument)
+    driver = webdriver.Chrome(options=options, service=Service(driver_path))
+    try:
+        for page, png in pages:
+            driver.get(page.resolve().as_uri())
+            driver.execute_cdp_cmd("Emulation.setEmulatedMedia", {"media": "print"})
+            driver.execute_script("window.dispatchEvent(new Event('beforeprint'))")
+            closed = driver.execute_script("return document.querySelectorAll('details:not([open])').length")
+            width = driver.execute_script("return [document.documentElement.scrollWidth, window.innerWidth]")
+            driver.save_screenshot(str(png))
+            assert closed == 0, f"{page}: collapsed sections would print closed"
+            assert width[0] <= width[1], f"{page}: wider than A4 in print ({width[0]} > {width[1]} px)"
+    finally:
+        driver.quit()
+    del selenium
