@@ -21,6 +21,8 @@
   <exec_depend>swingboard_view</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-aiohttp</exec_depend>  <!-- swingboard panel -->
+  <exec_depend>launch</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

@@ -11,6 +11,7 @@ shutdown. Finally the session report is written beside the bag and its summary p
 from __future__ import annotations
 
 import argparse
+import contextlib
 import datetime
 import json
 import math
@@ -34,11 +35,8 @@ from .params_check import ParamsFileError, check_session_inputs
 from .processes import ProcessSet
 from .ros_client import RosClient, ServiceError
 
-START_ORDER = [names.RECORDER, names.SAFETY_MONITOR, names.DRIVER, names.CONTROLLER,
-               names.TRAJECTORY_GENERATOR, names.LINKAGE_STATE_PUBLISHER]
-STOP_ORDER = [names.FOXGLOVE_BRIDGE, names.LINKAGE_STATE_PUBLISHER, names.TRAJECTORY_GENERATOR,
-              names.CONTROLLER, names.DRIVER, names.SAFETY_MONITOR, names.RECORDER]
-OPTIONAL_NODES = [names.FOXGLOVE_BRIDGE]   # --live-view
+from . import bed
+from .bed import OPTIONAL_NODES, START_ORDER, STOP_ORDER  # noqa: F401 (the bring-up's names)
 
 
 class BringupError(RuntimeError):
@@ -66,6 +64,8 @@ def _parser() -> argparse.ArgumentParser:
                         help="patient/course id (letters, digits, . _ -; no personal data): recorded with the "
                              "session; swingboard-report --course DIR groups sessions by it")
     parser.add_argument("--no-report", action="store_true", help="skip the session report")
+    parser.add_argument("--domain", type=int, metavar="N",
+                        help="ROS domain id of this bed (default: $ROS_DOMAIN_ID, else 0); one bed per domain")
     parser.add_argument("--live-view", action="store_true",
                         help="also start foxglove_bridge: the bed live in Foxglove (ws://127.0.0.1:8765)")
     parser.add_argument("--panel", action="store_true",
@@ -82,30 +82,32 @@ def _course_id(text: str) -> str:
 
 
 def _repo_root() -> pathlib.Path:
-    return pathlib.Path(os.environ.get("SWINGBOARD_ROOT", os.getcwd()))
-
-
-def _overrides(entries: list[str]) -> dict[str, list[str]]:
-    """``NODE:NAME:=VALUE`` entries -> ``{node: ["NAME:=VALUE", ...]}``."""
-    result: dict[str, list[str]] = {}
-    for entry in entries:
-        node, sep, assignment = entry.partition(":")
-        if not sep or ":=" not in assignment or node not in START_ORDER + OPTIONAL_NODES:
-            raise BringupError(f"--set {entry!r}: expected NODE:NAME:=VALUE with NODE one of "
-                               f"{', '.join(START_ORDER + OPTIONAL_NODES)}")
-        result.setdefault(node, []).append(assignment)
-    return result
+    return bed.repo_root()
 
 
 def node_argv(node: str, config_dir: pathlib.Path, extra_files: list[str], params: list[str]) -> list[str]:
     """Command line of one node: its executable, its params YAML, extra files, ``-p`` overrides."""
-    executable = pathlib.Path(sys.prefix) / "bin" / node
-    argv = [str(executable), "--ros-args", "--params-file", str(config_dir / f"{node}.yaml")]
-    for extra in extra_files:
-        argv += ["--params-file", extra]
-    for assignment in params:
-        argv += ["-p", assignment]
-    return argv
+    launch = bed.NodeLaunch(node, bed.PACKAGES[node], (str(config_dir / f"{node}.yaml"), *extra_files),
+                            tuple(params))
+    return executable_argv(launch)
+
+
+def executable_argv(launch: bed.NodeLaunch) -> list[str]:
+    """``<venv>/bin/<node> --ros-args <its ROS arguments>``."""
+    return [str(pathlib.Path(sys.prefix) / "bin" / launch.name), "--ros-args", *launch.ros_arguments()]
+
+
+def planned_nodes(args, config_dir: pathlib.Path, run_dir: pathlib.Path,
+                  safety_key_file: pathlib.Path | None = None) -> list[bed.NodeLaunch]:
+    """The nodes ``swingboard-session`` with these options starts (the launch file starts the same)."""
+    try:
+        return bed.bed_nodes(config_dir, run_dir.parent, run_dir.name, profile=args.profile,
+                             cycles=args.cycles, backend="socketcan" if args.hardware else args.backend,
+                             params_files=args.params_file, overrides=args.set,
+                             live_view=getattr(args, "live_view", False),
+                             course_id=getattr(args, "course_id", None), safety_key_file=safety_key_file)
+    except bed.BedOptionsError as error:
+        raise BringupError(str(error)) from None
 
 
 class Session:
@@ -123,27 +125,12 @@ class Session:
 
     # --- bring-up -------------------------------------------------------------------------
     def start_nodes(self, config_dir: pathlib.Path) -> None:
-        overrides = _overrides(self.args.set)
-        backend = "socketcan" if self.args.hardware else self.args.backend
-        defaults = {
-            names.RECORDER: [f"output_directory:={self.run_dir.parent}", f"session_id:={self.run_dir.name}"],
-            names.DRIVER: [f"backend:={backend}", f"run_directory:={self.run_dir}"],
-            names.TRAJECTORY_GENERATOR: ([f"profile:={self.args.profile}"] if self.args.profile else [])
-            + [f"cycles:={self.args.cycles}"]
-            + ([f"course_id:={json.dumps(self.args.course_id)}"] if getattr(self.args, "course_id", None) else []),
-        }
         # The bed's safety key (mode 0600): the safety heartbeat and SessionStatus are authenticated.
         key = self.run_dir / safety_auth.KEY_FILE_NAME
         if not key.exists():
             safety_auth.create_key_file(self.run_dir)
-        for node in (names.SAFETY_MONITOR, names.DRIVER, names.CONTROLLER, names.TRAJECTORY_GENERATOR):
-            defaults.setdefault(node, []).append(f"safety_key_file:={key}")
-        # The simulated bed runs on a shared computer: its timing tolerances (config/sim_timing.yaml).
-        timing = [str(config_dir / "sim_timing.yaml")] if backend != "socketcan" else []
-        for node in self.nodes:
-            argv = node_argv(node, config_dir, timing + self.args.params_file,
-                             defaults.get(node, []) + overrides.get(node, []))
-            self.processes.start(node, argv)
+        for launch in planned_nodes(self.args, config_dir, self.run_dir, safety_key_file=key):
+            self.processes.start(launch.name, executable_argv(launch))
 
     def _check_alive(self) -> None:
         dead = self.processes.dead()
@@ -206,9 +193,31 @@ class Session:
             raise BringupError(f"{service} refused: {response.message}")
         return response.message
 
+    def check_domain_free(self, wait_sec: float = 1.5) -> None:
+        """Refuse to start when nodes of another bed are already on this ROS domain.
+
+        Another bed = a node with one of the bed's node names, or a publisher of a /swingboard
+        topic. ``wait_sec`` lets discovery find the participants already there.
+        """
+        deadline = time.monotonic() + wait_sec
+        found: list[str] = []
+        while not found and time.monotonic() < deadline and not self.interrupted:
+            self.client.spin_for(0.1)
+            node = self.client.node
+            found = sorted({f"{namespace.rstrip('/')}/{name}" for name, namespace in node.get_node_names_and_namespaces()
+                            if name in START_ORDER + OPTIONAL_NODES})
+            if not found:
+                found = sorted(topic for topic, _ in node.get_topic_names_and_types()
+                               if topic.startswith(names.NAMESPACE + "/") and node.count_publishers(topic))
+        if found:
+            domain = os.environ.get("ROS_DOMAIN_ID", "0")
+            raise BringupError(f"another bed is already on ROS domain {domain} ({', '.join(found)}): "
+                               "stop it, or start this one on another domain with --domain N")
+
     def bring_up(self, config_dir: pathlib.Path) -> None:
         """Start every node, wait until ready, enable the driver, wait for the safety OK."""
         self.client = RosClient("swingboard_session", own_signals=True)
+        self.check_domain_free()
         self.watch()
         self.start_nodes(config_dir)
         self.wait_ready()
@@ -376,10 +385,30 @@ def main(argv=None) -> int:
     except ParamsFileError as error:
         print(f"swingboard-session: error: {error}", file=sys.stderr)
         return 2
+    from swingboard_common.domains import DomainTaken, hold_domain_id
+
+    if args.domain is not None:
+        if not 0 <= args.domain <= 232:
+            print(f"swingboard-session: error: --domain {args.domain}: ROS domain ids are 0-232", file=sys.stderr)
+            return 2
+        os.environ["ROS_DOMAIN_ID"] = str(args.domain)   # before rclpy starts, for us and every node
+    domain = int(os.environ.get("ROS_DOMAIN_ID") or 0)
+    with contextlib.ExitStack() as stack:
+        try:
+            stack.enter_context(hold_domain_id(domain))
+        except DomainTaken as error:
+            print(f"swingboard-session: error: {error}: one bed per domain; choose another with --domain N",
+                  file=sys.stderr)
+            return 1
+        return _run(args)
+
+
+def _run(args) -> int:
+    """The session on the (held) domain of ``ROS_DOMAIN_ID``."""
     root = _repo_root()
     config_dir = args.config_dir or root / "config"
     runs_dir = args.runs_dir or root / "runs"
-    session_id = datetime.datetime.now().strftime("%Y%m%d-%H%M%S") + f"-{args.profile or 'session'}"
+    session_id = bed.default_session_id(args.profile)
     run_dir = runs_dir / session_id
     run_dir.mkdir(parents=True, exist_ok=False)
     session = Session(args, run_dir)
@@ -404,7 +433,7 @@ def main(argv=None) -> int:
     print(f"swingboard-session: session {outcome}")
     print("node exit codes: " + ", ".join(f"{name}={code}" for name, code in codes.items()))
     print(f"logs: {run_dir / 'logs'}")
-    if not args.no_report:
+    if not args.no_report and (run_dir / "metadata.yaml").exists():   # no bag when nothing started
         _report(run_dir)
     if panel is not None:
         _keep_panel(panel, session)
