@@ -23,10 +23,8 @@ controller:
     watchdog_period: 0.01            # s
     # Nominal patient loads (the setpoint's profile picks one); the load's radius of gyration
     # about its own centre of mass is the linkage config's load (0.02 kg m^2 / 4.5 kg).
-    head_load_mass: 4.5              # kg
-    head_load_distance: 0.40         # m from D along the rocker
-    arm_load_mass: 3.0               # kg
-    arm_load_distance: 0.35          # m
+    patient_load_mass: -1.0          # kg; -1 = the profile's nominal load (head 4.5, arm 3.0)
+    patient_load_distance: -1.0      # m from D along the rocker; -1 = nominal (head 0.40, arm 0.35)
     adaptation_enabled: false        # use the online load estimate in the feed-forward
     identification_memory_time: 20.0 # s
     excitation_threshold: 0.1        # N*m

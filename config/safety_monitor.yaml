@@ -9,8 +9,8 @@ safety_monitor:
     diagnostics_rate: 1.0
     intake_period: 0.0005          # s between takes of the 1 kHz inputs by the intake thread
     linkage_config: ""
-    patient_mass: -1.0             # kg; -1 = the linkage design's load
-    patient_com_distance: 0.4      # m, used when patient_mass >= 0
+    patient_load_mass: -1.0        # kg; -1 = the linkage design's load
+    patient_load_distance: 0.4     # m, used when patient_load_mass >= 0
     # Settable limits.
     board_flexion_limit: 0.4886921905584123    # rad (28 deg)
     board_extension_limit: 0.6632251157578453    # rad (38 deg)

@@ -15,7 +15,7 @@ from diagnostic_msgs.msg import DiagnosticStatus
 from swingboard_common import names
 from swingboard_common.qos import CONTROL
 from swingboard_msgs.msg import BoardState, SafetyStatus, TherapySetpoint
-from swingboard_msgs.srv import Command
+from swingboard_msgs.srv import Command, InjectFault
 
 pytestmark = [pytest.mark.node, pytest.mark.slow]
 
@@ -159,15 +159,17 @@ def test_nan_setpoints_stop_the_bed(bed, read_bag):
 
 
 @pytest.mark.parametrize("command, fault", [
-    ("stop_heartbeat", BoardState.FAULT_DRIVE_HEARTBEAT_LOST),
-    ("emcy 0x8611", BoardState.FAULT_EMCY),                  # following error reported by the drive
-    ("drop tpdo", BoardState.FAULT_STALE_FEEDBACK),
-])
+    (InjectFault.Request(fault=InjectFault.Request.FAULT_STOP_HEARTBEAT), BoardState.FAULT_DRIVE_HEARTBEAT_LOST),
+    (InjectFault.Request(fault=InjectFault.Request.FAULT_EMCY, emcy_code=0x8611),   # following error
+     BoardState.FAULT_EMCY),
+    (InjectFault.Request(fault=InjectFault.Request.FAULT_DROP_FRAMES, frames=InjectFault.Request.FRAMES_TPDO),
+     BoardState.FAULT_STALE_FEEDBACK),
+], ids=["stop_heartbeat", "emcy", "drop_tpdo"])
 def test_can_faults_end_in_zero_torque_and_are_latched_and_reported(bed, read_bag, command, fault):
     session = bed("--cycles", "3", "--backend", "sim_can", "--set", "driver:fault_injection:=true")
     _wait_holding(session)      # the drive enabled and carrying the board: torque is being given
     t_fault = time.time()
-    response = session.client.call(Command, f"/{names.DRIVER}/inject_fault", Command.Request(reason=command))
+    response = session.client.call(InjectFault, f"/{names.DRIVER}/inject_fault", command)
     assert response.success, response.message
     session.client.spin_for(2.5)
     bag = _finish(session, read_bag)

@@ -17,6 +17,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/SafetyStatus.msg"
   "msg/SessionStatus.msg"
   "srv/Command.srv"
+  "srv/InjectFault.srv"
   DEPENDENCIES builtin_interfaces std_msgs geometry_msgs
 )
 

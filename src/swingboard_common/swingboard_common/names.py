@@ -66,7 +66,14 @@ DRIVER_INIT = "~/init"
 DRIVER_ENABLE = "~/enable"
 DRIVER_HALT = "~/halt"
 DRIVER_RECOVER = "~/recover"
-DRIVER_INJECT_FAULT = "~/inject_fault"            # swingboard_msgs/srv/Command (sim_can, fault_injection)
+DRIVER_INJECT_FAULT = "~/inject_fault"            # swingboard_msgs/srv/InjectFault (sim_can, fault_injection)
+
+# Frames (header.frame_id; the same names as the linkage URDF/TF of swingboard_view).
+FRAME_GROUND = "base_link"    # the linkage's ground frame: origin at the crank pivot A, x horizontal,
+                              # y up, z out of the linkage plane; positions of E, crank/board angles
+                              # and the crank torque (about z at A) are in it
+FRAME_ROCKER = "rocker_link"  # fixed on the rocker DC, origin at D, x along the rocker (load distance)
+# Status messages without spatial data (SafetyStatus, SessionStatus) leave frame_id empty.
 
 # Joint names (sensor_msgs/JointState).
 CRANK_JOINT = "crank_joint"                         # the driven crank AB, angle unwrapped

@@ -65,8 +65,66 @@ class ParameterSpec:
         return descriptor
 
 
+# Parameters that were renamed: a params file or ``-p`` still using the old name is refused with
+# the new one (else ROS would silently ignore it and the node would run on its default).
+RENAMED_PARAMETERS = {
+    "head_load_mass": "patient_load_mass", "arm_load_mass": "patient_load_mass",
+    "head_load_distance": "patient_load_distance", "arm_load_distance": "patient_load_distance",
+    "patient_mass": "patient_load_mass", "patient_com_distance": "patient_load_distance",
+}
+
+
+def refuse_renamed(node) -> None:
+    """Raise ValueError naming the new name of every renamed parameter given to ``node``."""
+    given = getattr(node, "_parameter_overrides", None) or {}
+    old = sorted(set(given) & set(RENAMED_PARAMETERS))
+    if old:
+        raise ValueError("; ".join(f"parameter {name} is now {RENAMED_PARAMETERS[name]} (one name for the "
+                                   "patient load in every node, docs/architecture.md)" for name in old))
+
+
+def all_or_nothing(node) -> None:
+    """Make the node's standard ``set_parameters`` service apply a request's parameters all or none.
+
+    rclpy's own handler applies them one by one, so a preset loaded with ``ros2 param load`` (one
+    SetParameters request) with one bad value would change everything else. Here the whole request
+    goes through ``set_parameters_atomically`` (ranges, read-only flags and the node's
+    on-set-parameters checks see all values together): either every parameter is set, or none is
+    and every result carries the reason. Idempotent.
+    """
+    if getattr(node, "_swingboard_all_or_nothing", False):
+        return
+    from rclpy.exceptions import ParameterNotDeclaredException
+    from rclpy.parameter import Parameter
+
+    def set_all_or_nothing(request, response):
+        parameters = [Parameter.from_parameter_msg(p) for p in request.parameters]
+        try:
+            result = node.set_parameters_atomically(parameters)
+        except ParameterNotDeclaredException as error:
+            result = SetParametersResult(successful=False, reason=str(error))
+        if not result.successful and len(parameters) > 1:
+            result = SetParametersResult(successful=False,
+                                         reason=f"none of the {len(parameters)} parameters applied (all or "
+                                                f"nothing): {result.reason}")
+        response.results = [SetParametersResult(successful=result.successful, reason=result.reason)
+                            for _ in parameters]
+        return response
+
+    name = node.get_fully_qualified_name().rstrip("/") + "/set_parameters"
+    for service in node.services:
+        if service.srv_name == name:
+            service.callback = set_all_or_nothing
+            node._swingboard_all_or_nothing = True
+
+
 def declare_parameters(node, specs: Iterable[ParameterSpec]) -> dict[str, Any]:
-    """Declare every spec on ``node``; returns ``{name: value}`` after overrides (params file, -p)."""
+    """Declare every spec on ``node``; returns ``{name: value}`` after overrides (params file, -p).
+
+    Raises ValueError when an override uses a renamed parameter (:data:`RENAMED_PARAMETERS`).
+    """
+    refuse_renamed(node)
+    all_or_nothing(node)
     values = {}
     for spec in specs:
         parameter = node.declare_parameter(spec.name, spec.default, spec.descriptor())

@@ -66,10 +66,10 @@ PARAMETERS = [
                   "torque", 0.01, 2.0),
     ParameterSpec("watchdog_period", 0.01, "s, period of the board-state watchdog timer", 0.001, 0.5,
                   read_only=True),
-    ParameterSpec("head_load_mass", 4.5, "kg, patient head on the head-rest board (profile head)", 0.0, 30.0),
-    ParameterSpec("head_load_distance", 0.40, "m, head centre of mass from D along the rocker", 0.0, 1.5),
-    ParameterSpec("arm_load_mass", 3.0, "kg, patient arm on the arm-rest board (profile arm)", 0.0, 30.0),
-    ParameterSpec("arm_load_distance", 0.35, "m, arm centre of mass from D along the rocker", 0.0, 1.5),
+    ParameterSpec("patient_load_mass", -1.0, "kg, the patient's load on the board (head or arm); -1 = the "
+                  "profile's nominal load (head 4.5 kg, arm 3.0 kg)", -1.0, 30.0),
+    ParameterSpec("patient_load_distance", -1.0, "m, the load's centre of mass from D along the rocker; "
+                  "-1 = the profile's nominal (head 0.40 m, arm 0.35 m)", -1.0, 1.5),
     ParameterSpec("adaptation_enabled", False, "use the online load estimate in the feed-forward"),
     ParameterSpec("identification_memory_time", 20.0, "s, forgetting time constant of the load "
                   "estimate", 1.0, 3600.0),
@@ -104,6 +104,10 @@ def stamp_seconds(stamp) -> float:
     return stamp.sec + stamp.nanosec * 1e-9
 
 
+# kg, m from D along the rocker: the nominal patient load of each profile (patient_load_* = -1).
+NOMINAL_LOADS = {"head": (4.5, 0.40), "arm": (3.0, 0.35)}
+
+
 def build_parts(values: dict, crank_torque_limit: float, gyration_radius_sq: float) -> dict:
     """Law, detector and identification settings and the two loads from parameter values.
 
@@ -130,9 +134,11 @@ def build_parts(values: dict, crank_torque_limit: float, gyration_radius_sq: flo
     identification.validate()
     loads = {}
     for profile in PROFILES:
-        mass = values[f"{profile}_load_mass"]
-        loads[profile] = PatientLoad(mass=mass, distance=values[f"{profile}_load_distance"],
-                                     inertia=mass * gyration_radius_sq)
+        nominal_mass, nominal_distance = NOMINAL_LOADS[profile]
+        mass = values["patient_load_mass"] if values["patient_load_mass"] >= 0.0 else nominal_mass
+        distance = (values["patient_load_distance"] if values["patient_load_distance"] >= 0.0
+                    else nominal_distance)
+        loads[profile] = PatientLoad(mass=mass, distance=distance, inertia=mass * gyration_radius_sq)
     return {"gains": gains, "settings": settings, "interaction": interaction,
             "identification": identification, "loads": loads}
 
@@ -364,6 +370,7 @@ class ControllerNode(Node):
         mode = self._controller.law.mode
         command = TorqueCommand()
         command.header.stamp = now_msg
+        command.header.frame_id = names.FRAME_GROUND   # torque about z at A
         command.torque = output.torque
         command.feedforward_torque = output.feedforward_torque
         command.feedback_torque = output.feedback_torque
@@ -375,6 +382,7 @@ class ControllerNode(Node):
 
         state = ControllerState()
         state.header.stamp = now_msg
+        state.header.frame_id = names.FRAME_GROUND
         state.mode = mode
         state.crank_angle_error = output.crank_angle_error
         state.crank_velocity_error = output.crank_velocity_error
@@ -436,6 +444,7 @@ class ControllerNode(Node):
         estimate = self._controller.estimate()
         msg = LoadEstimate()
         msg.header.stamp = self.get_clock().now().to_msg()
+        msg.header.frame_id = names.FRAME_ROCKER       # the load's distance is along the rocker from D
         msg.enabled = self._controller.adaptation_enabled
         msg.excited = estimate.excited
         load = estimate.load

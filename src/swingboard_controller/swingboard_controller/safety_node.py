@@ -44,13 +44,13 @@ BASE_SPECS = (
                   "torque command messages (bounds the added reaction time)", 0.0001, 0.002, read_only=True),
     ParameterSpec("linkage_config", "", "path to the linkage design YAML; empty = swingboard_dynamics "
                   "default_config()", read_only=True),
-    ParameterSpec("patient_mass", -1.0, "kg, patient load at the board for the interaction torque model; "
+    ParameterSpec("patient_load_mass", -1.0, "kg, patient load at the board for the interaction torque model; "
                   "-1 = the linkage design's load", -1.0, 50.0, read_only=True),
     ParameterSpec("safety_key_file", "", "path of the bed's safety key (swingboard-session creates it, "
                   "mode 0600): SafetyStatus is signed with it and only SessionStatus authenticated with "
                   "it is taken; empty = authentication off (development only)", read_only=True),
-    ParameterSpec("patient_com_distance", 0.40, "m, patient load centre of mass from D along the rocker "
-                  "(used when patient_mass >= 0)", 0.0, 2.0, read_only=True),
+    ParameterSpec("patient_load_distance", 0.40, "m, patient load centre of mass from D along the rocker "
+                  "(used when patient_load_mass >= 0)", 0.0, 2.0, read_only=True),
 )
 _DIAGNOSTIC_LEVEL = {LEVEL_OK: DiagnosticStatus.OK, LEVEL_WARN: DiagnosticStatus.WARN,
                      LEVEL_STOP: DiagnosticStatus.ERROR}
@@ -175,9 +175,9 @@ class SafetyMonitorNode(Node):
 
         config = load_config(base["linkage_config"]) if base["linkage_config"] else default_config()
         linkage = Linkage(config)
-        if base["patient_mass"] < 0.0:
+        if base["patient_load_mass"] < 0.0:
             return linkage, LinkageDynamics(config, linkage=linkage)
-        load = PatientLoad(mass=base["patient_mass"], distance=base["patient_com_distance"])
+        load = PatientLoad(mass=base["patient_load_mass"], distance=base["patient_load_distance"])
         return linkage, LinkageDynamics(config, load=load, linkage=linkage)
 
     # ------------------------------------------------------------- callbacks
@@ -256,7 +256,7 @@ class SafetyMonitorNode(Node):
         now = self._now()
         message = SafetyStatus(level=verdict.level, stop_category=verdict.stop_category, latched=verdict.latched)
         message.header.stamp = now_ros.to_msg()
-        message.header.frame_id = names.SAFETY_MONITOR
+        # no spatial data: no frame (docs/architecture.md, "Frames")
         for active in verdict.faults:
             since = now_ros.nanoseconds - int(max(0.0, now - active.since) * 1e9)
             fault = Fault(code=active.fault.code, name=active.fault.name, text=active.text, level=active.level,

@@ -225,7 +225,7 @@ class TrajectoryGeneratorNode(Node):
                                   board_velocity=point.board_velocity, profile=self.session.settings.profile,
                                   cycle_index=point.cycle, phase=point.phase)
         message.header.stamp = stamp.to_msg()
-        message.header.frame_id = names.TRAJECTORY_GENERATOR
+        message.header.frame_id = names.FRAME_GROUND
         self._setpoint_publisher.publish(message)
         if self.session.events:
             self._flush_events()

@@ -34,16 +34,17 @@ def test_process_with_the_params_file_gives_zero_torque_until_board_state_arrive
 
     client = node.create_client(GetParameters, f"/{names.CONTROLLER}/get_parameters")
     assert client.wait_for_service(timeout_sec=10.0)
-    future = client.call_async(GetParameters.Request(names=["torque_limit", "mode", "head_load_mass"]))
+    future = client.call_async(GetParameters.Request(names=["torque_limit", "mode", "patient_load_mass"]))
     assert spin(executor, future.done, 10.0)
-    torque_limit, mode, head_mass = future.result().values
-    assert (torque_limit.double_value, mode.string_value, head_mass.double_value) == (34.0, "ff_pid", 4.5)
+    torque_limit, mode, load_mass = future.result().values
+    assert (torque_limit.double_value, mode.string_value, load_mass.double_value) == (34.0, "ff_pid", -1.0)
     assert proc.poll() is None
 
 
 @pytest.mark.parametrize("argument, message", [
     ("torque_limit:=100.0", "exceeds the motor's peak torque"),
     ("linkage_config:=/nonexistent/linkage.yaml", "linkage_config"),
+    ("head_load_mass:=5.0", "parameter head_load_mass is now patient_load_mass"),   # renamed: refused
 ])
 def test_bad_start_up_parameters_exit_non_zero_with_one_clear_line(processes, argument, message):
     proc = processes.start([controller_executable(), "--ros-args", "-p", argument])

@@ -21,7 +21,7 @@ from swingboard_common.entry import run_node
 from swingboard_common.safety_auth import SafetyKeyError, StatusAuthenticator, key_from_parameter
 from swingboard_common.parameters import ParameterSpec, declare_parameters, validate_choices
 from swingboard_msgs.msg import BoardState, SafetyStatus, TherapySetpoint, TorqueCommand
-from swingboard_msgs.srv import Command
+from swingboard_msgs.srv import InjectFault
 
 from . import fault_injection
 from .backends import BACKENDS, BackendError, BackendOptions, dynamics_plant_factory, open_stack
@@ -133,7 +133,7 @@ class DriverNode(LifecycleNode):
         self.create_service(Trigger, names.DRIVER_ENABLE, self._on_enable)
         self.create_service(Trigger, names.DRIVER_HALT, self._on_halt)
         self.create_service(Trigger, names.DRIVER_RECOVER, self._on_recover)
-        self.create_service(Command, names.DRIVER_INJECT_FAULT, self._on_inject_fault)
+        self.create_service(InjectFault, names.DRIVER_INJECT_FAULT, self._on_inject_fault)
         self.create_timer(1.0, self._publish_diagnostics)
         self.create_timer(EVENT_PERIOD, self._drain_events)
         if self.values["autostart"]:
@@ -296,6 +296,7 @@ class DriverNode(LifecycleNode):
         stamp = self.get_clock().now().to_msg()
         msg = BoardState()
         msg.header.stamp = stamp
+        msg.header.frame_id = names.FRAME_GROUND
         msg.crank_angle = output.crank_angle
         msg.crank_velocity = output.crank_velocity
         msg.crank_acceleration = output.crank_acceleration
@@ -323,6 +324,7 @@ class DriverNode(LifecycleNode):
         if self._cycle_count % self.values["joint_state_decimation"] == 0:
             joint = JointState()
             joint.header.stamp = stamp
+            joint.header.frame_id = names.FRAME_GROUND
             joint.name = [names.CRANK_JOINT]
             joint.position = [output.crank_angle]
             joint.velocity = [output.crank_velocity]
@@ -389,14 +391,16 @@ class DriverNode(LifecycleNode):
         return response
 
     def _on_inject_fault(self, request, response):
-        """``reason`` is a fault_injection command; refused unless enabled and on sim_can."""
+        """An InjectFault request (the fault as an enum); refused unless enabled and on sim_can."""
         if not self.values["fault_injection"]:
             response.success, response.message = False, "fault injection is off (parameter fault_injection)"
             return response
         stack = self._stack
         try:
+            command = fault_injection.request_command(request.fault, request.emcy_code, request.frames,
+                                                      request.patient_torque)
             response.message = fault_injection.apply(
-                request.reason, stack.emulator if stack else None, stack.bus if stack else None,
+                command, stack.emulator if stack else None, stack.bus if stack else None,
                 self.values["drive_node_id"])
             response.success = True
             self.get_logger().warn(f"fault injected: {response.message}")

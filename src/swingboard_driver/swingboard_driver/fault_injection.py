@@ -1,8 +1,10 @@
 """Fault injection into the simulated bed from outside the driver process (system tests, drills).
 
-A fault is a short text command, so it travels over a plain service (``/driver/inject_fault``,
-swingboard_msgs/srv/Command with the command in ``reason``), only when the driver runs the
-``sim_can`` backend and its ``fault_injection`` parameter is true:
+The driver serves ``/driver/inject_fault`` (swingboard_msgs/srv/InjectFault: the fault as one of
+its ``FAULT_*`` constants, with its argument in ``emcy_code``, ``frames`` or ``patient_torque``)
+only when it runs the ``sim_can`` backend and its ``fault_injection`` parameter is true.
+:func:`request_command` turns such a request into one of the text commands below, which
+:func:`apply` carries out (tests and drills may also use the text form directly):
 
     emcy CODE               the drive faults with EMCY CODE (hex like 0x8611 or decimal)
     stop_heartbeat          the drive's heartbeat producer stops
@@ -45,6 +47,40 @@ def _number(text: str, what: str) -> float:
     if not math.isfinite(value):
         raise InjectionError(f"{what} {text!r} is not finite")
     return value
+
+
+# swingboard_msgs/srv/InjectFault constants (kept here so this module needs no message import).
+FAULT_EMCY, FAULT_STOP_HEARTBEAT, FAULT_DROP_FRAMES, FAULT_SEND_ERROR, FAULT_PATIENT_TORQUE, FAULT_CLEAR = range(1, 7)
+FRAMES = {1: "rpdo", 2: "sync", 3: "tpdo", 4: "all"}
+
+
+def request_command(fault: int, emcy_code: int = 0, frames: int = 0, patient_torque: float = 0.0) -> str:
+    """The text command of an InjectFault request (its ``fault`` enum and that fault's argument).
+
+    Raises
+    ------
+    InjectionError
+        Unknown ``fault``, or its argument missing / out of range.
+    """
+    if fault == FAULT_EMCY:
+        if not 0 < emcy_code <= 0xFFFF:
+            raise InjectionError(f"FAULT_EMCY needs emcy_code in 0x0001..0xFFFF, got {emcy_code:#x}")
+        return f"emcy {emcy_code:#06x}"
+    if fault == FAULT_STOP_HEARTBEAT:
+        return "stop_heartbeat"
+    if fault == FAULT_DROP_FRAMES:
+        if frames not in FRAMES:
+            raise InjectionError(f"FAULT_DROP_FRAMES needs frames FRAMES_RPDO/SYNC/TPDO/ALL (1-4), got {frames}")
+        return f"drop {FRAMES[frames]}"
+    if fault == FAULT_SEND_ERROR:
+        return "send_error"
+    if fault == FAULT_PATIENT_TORQUE:
+        if not math.isfinite(patient_torque):
+            raise InjectionError(f"FAULT_PATIENT_TORQUE needs a finite patient_torque, got {patient_torque}")
+        return f"patient_torque {patient_torque!r}"
+    if fault == FAULT_CLEAR:
+        return "clear"
+    raise InjectionError(f"unknown fault {fault}: expected one of the InjectFault FAULT_* constants (1-6)")
 
 
 def apply(command: str, emulator, bus, node_id: int) -> str:

@@ -236,3 +236,16 @@ def test_socketcan_unavailable_falls_back_loudly(harness):
     assert h.spin_until(lambda: h.diagnostics, 3.0)
     state = [s for s in h.diagnostics[-1].status if s.name == "driver: drive state"][0]
     assert "FALLING BACK" in state.message and state.level == state.WARN
+
+
+def test_inject_fault_service_takes_the_fault_as_an_enum(harness):
+    from swingboard_msgs.srv import InjectFault
+
+    h = harness(autostart=True, fault_injection=True)
+    assert h.until_board(lambda b: b.drive_state != 0, 10.0)
+    client = h.node.create_client(InjectFault, f"/{names.DRIVER}/inject_fault")
+    refused = h.call(client, InjectFault.Request(fault=InjectFault.Request.FAULT_EMCY))   # no emcy_code
+    assert not refused.success and "emcy_code" in refused.message
+    response = h.call(client, InjectFault.Request(fault=InjectFault.Request.FAULT_EMCY, emcy_code=0x8611))
+    assert response.success and "0x8611" in response.message
+    assert h.until_board(lambda b: b.fault_flags & BoardState.FAULT_EMCY and b.last_emcy_code == 0x8611, 10.0)

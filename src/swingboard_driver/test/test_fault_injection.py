@@ -62,3 +62,24 @@ def test_bad_commands_are_refused_with_a_reason_and_change_nothing(bed, command)
 def test_without_an_emulated_drive_injection_is_refused():
     with pytest.raises(fault_injection.InjectionError, match="sim_can"):
         fault_injection.apply("stop_heartbeat", None, None, 2)
+
+
+def test_the_service_request_names_the_fault_by_its_enum():
+    from swingboard_msgs.srv import InjectFault
+
+    Request = InjectFault.Request
+    assert fault_injection.request_command(Request.FAULT_EMCY, emcy_code=0x8611) == "emcy 0x8611"
+    assert fault_injection.request_command(Request.FAULT_STOP_HEARTBEAT) == "stop_heartbeat"
+    assert fault_injection.request_command(Request.FAULT_DROP_FRAMES, frames=Request.FRAMES_TPDO) == "drop tpdo"
+    assert fault_injection.request_command(Request.FAULT_DROP_FRAMES, frames=Request.FRAMES_ALL) == "drop all"
+    assert fault_injection.request_command(Request.FAULT_SEND_ERROR) == "send_error"
+    assert fault_injection.request_command(Request.FAULT_PATIENT_TORQUE, patient_torque=-2.5) == "patient_torque -2.5"
+    assert fault_injection.request_command(Request.FAULT_CLEAR) == "clear"
+    for message, request in (("unknown fault 0", Request()),
+                             ("needs emcy_code", Request(fault=Request.FAULT_EMCY)),
+                             ("needs frames", Request(fault=Request.FAULT_DROP_FRAMES, frames=9)),
+                             ("finite patient_torque", Request(fault=Request.FAULT_PATIENT_TORQUE,
+                                                              patient_torque=float("nan")))):
+        with pytest.raises(fault_injection.InjectionError, match=message):
+            fault_injection.request_command(request.fault, request.emcy_code, request.frames, request.patient_torque)
+
