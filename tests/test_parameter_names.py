@@ -43,9 +43,11 @@ def test_a_preset_with_one_bad_value_changes_nothing_and_says_why(ros_nodes, spi
     from rcl_interfaces.srv import SetParameters
     from swingboard_controller.trajectory_node import TrajectoryGeneratorNode
 
-    preset = yaml.safe_load((pathlib.Path(__file__).resolve().parents[1] / "config" / "presets" /
-                             "head_gentle.yaml").read_text())["trajectory_generator"]["ros__parameters"]
-    generator = ros_nodes.node(TrajectoryGeneratorNode)
+    config = pathlib.Path(__file__).resolve().parents[1] / "config"
+    preset = yaml.safe_load((config / "presets" / "head_gentle.yaml").read_text())["trajectory_generator"][
+        "ros__parameters"]
+    generator = ros_nodes.node(TrajectoryGeneratorNode, cli_args=[
+        "--ros-args", "--params-file", str(config / "trajectory_generator.yaml")])
     client_node = ros_nodes.node("preset_loader")
     executor = ros_nodes.executor(generator, client_node)
     client = client_node.create_client(SetParameters, "/trajectory_generator/set_parameters")

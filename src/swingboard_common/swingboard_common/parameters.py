@@ -113,7 +113,7 @@ def all_or_nothing(node) -> None:
 
     name = node.get_fully_qualified_name().rstrip("/") + "/set_parameters"
     for service in node.services:
-        if service.srv_name == name:
+        if service.service_name == name:
             service.callback = set_all_or_nothing
             node._swingboard_all_or_nothing = True
 
