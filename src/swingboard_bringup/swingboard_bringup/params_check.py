@@ -52,6 +52,10 @@ def declared_parameters() -> dict[str, frozenset[str]]:
 
 
 def _nearest(name: str, candidates) -> str:
+    from swingboard_common.parameters import RENAMED_PARAMETERS
+
+    if name in RENAMED_PARAMETERS and RENAMED_PARAMETERS[name] in candidates:
+        return f" (renamed: it is now {RENAMED_PARAMETERS[name]!r})"
     match = difflib.get_close_matches(name, sorted(candidates), n=1, cutoff=0.6)
     return f" (did you mean {match[0]!r}?)" if match else ""
 
