@@ -47,7 +47,10 @@ def test_a_bed_already_on_the_graph_is_seen_and_refused(tmp_path, processes):
     time.sleep(3.0)
     result = _session(tmp_path, "--domain", str(domain))
     assert result.returncode == 1, result
-    assert f"another bed is already on ROS domain {domain} (/safety_monitor" in result.stdout, result.stdout
+    refusal = next(line for line in result.stdout.splitlines() if "another bed" in line)
+    assert f"another bed is already on ROS domain {domain} (" in refusal, result.stdout
+    # what discovery has shown by then: the monitor's node, its topics, or both
+    assert "/safety_monitor" in refusal or "/swingboard/safety_status" in refusal, refusal
     assert "--domain N" in result.stdout
     assert not list((tmp_path / "runs").glob("*/metadata.yaml")), "no recorder was started"
 

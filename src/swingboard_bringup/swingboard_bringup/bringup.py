@@ -206,9 +206,8 @@ class Session:
             node = self.client.node
             found = sorted({f"{namespace.rstrip('/')}/{name}" for name, namespace in node.get_node_names_and_namespaces()
                             if name in START_ORDER + OPTIONAL_NODES})
-            if not found:
-                found = sorted(topic for topic, _ in node.get_topic_names_and_types()
-                               if topic.startswith(names.NAMESPACE + "/") and node.count_publishers(topic))
+            found += sorted(topic for topic, _ in node.get_topic_names_and_types()
+                            if topic.startswith(names.NAMESPACE + "/") and node.count_publishers(topic))
         if found:
             domain = os.environ.get("ROS_DOMAIN_ID", "0")
             raise BringupError(f"another bed is already on ROS domain {domain} ({', '.join(found)}): "
