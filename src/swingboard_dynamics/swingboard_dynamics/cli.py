@@ -171,7 +171,7 @@ def _simulate(args):
     kind, amplitude, frequency = _torque_profile(args.torque)
     result = simulate(dynamics, math.radians(args.initial_angle_deg), args.initial_speed_rad_s,
                       args.dt, round(args.duration / args.dt), kind, amplitude, frequency,
-                      record_every=args.every)
+                      record_every=args.every, input_mode=args.input_mode.replace('-', '_'))
     if args.csv:
         with open(args.csv, 'w', newline='', encoding='utf-8') as stream:
             writer = csv.writer(stream)
@@ -182,6 +182,7 @@ def _simulate(args):
                 writer.writerow([f'{v:.9g}' for v in row])
     energy = result['energy']
     print(f'simulated {result["steps"]} RK4 steps of {args.dt:g} s ({result["engine"]}, '
+          f'input {args.input_mode}, '
           f'{result["seconds"]:.3f} s wall): final crank angle {math.degrees(result["q"][-1]):.3f} '
           f'deg, speed {result["qd"][-1]:.4f} rad/s, energy {energy[0]:.4f} -> {energy[-1]:.4f} J, '
           f'crank range {math.degrees(result["q_min"]):.1f} .. {math.degrees(result["q_max"]):.1f} deg'
@@ -268,6 +269,8 @@ def build_parser():
     p.add_argument('--torque', default='zero', help='zero | constant:V | sine:A,HZ (N m at the crank)')
     p.add_argument('--csv', metavar='OUT', help='write t, crank_angle_rad, crank_speed_rad_s, ... ')
     p.add_argument('--every', type=int, default=1, help='record every N-th step')
+    p.add_argument('--input-mode', choices=('continuous', 'zero-order-hold'), default='continuous',
+                   help='torque at every RK4 stage (default) or held over each step as a drive does')
     p.set_defaults(run=_simulate)
 
     p = common(sub.add_parser('optimize', help='link lengths for target flexion/extension'))

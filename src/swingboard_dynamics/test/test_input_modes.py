@@ -9,7 +9,6 @@ from scipy.integrate import solve_ivp
 
 from swingboard_dynamics import LinkageDynamics, Plant, default_config
 from swingboard_dynamics.analysis import lossless
-from swingboard_dynamics.paper import WELL_CONDITIONED_S, paper_drive_from_rest
 from swingboard_dynamics.simulate import simulate, simulate_reference
 
 DYNAMICS = LinkageDynamics(default_config())
@@ -99,6 +98,7 @@ def test_paper_sine_drive_row_agrees_with_dop853():
     within 1e-6 rad over the swing-up, where the rtol-1e-12 reference itself is converged (it
     differs from an rtol-1e-14 one by < 1e-6 rad there); the 20 s range agrees to 1e-5 rad (the
     reference's own error grows to a few 1e-6 rad at the minimum, reached at 3.06 s)."""
+    from swingboard_dynamics.paper import WELL_CONDITIONED_S, paper_drive_from_rest
     drive = paper_drive_from_rest(DYNAMICS)
     reference = simulate_reference(DYNAMICS, 0.0, 0.0, drive['duration_s'], 'sine', rtol=1e-12,
                                    atol=1e-12, amplitude=2.5, frequency=1.0)
@@ -112,3 +112,19 @@ def test_paper_sine_drive_row_agrees_with_dop853():
     assert math.degrees(drive['low']) == pytest.approx(-278.9, abs=0.05)
     assert math.degrees(drive['high']) == pytest.approx(63.5, abs=0.05)
     assert drive['final'] / (2 * math.pi) == pytest.approx(exact[-1] / (2 * math.pi), abs=0.01)
+
+
+def test_cli_simulates_the_sine_at_every_stage_unless_told_to_hold(capsys):
+    from swingboard_dynamics.cli import main
+    finals = {}
+    for mode in ('continuous', 'zero-order-hold'):
+        assert main(['simulate', '--duration', '1', '--torque', 'sine:2.5,1',
+                     '--input-mode', mode]) == 0
+        out = capsys.readouterr().out
+        assert f'input {mode}' in out
+        finals[mode] = float(out.split('final crank angle ')[1].split(' deg')[0])
+    reference = simulate_reference(DYNAMICS, 0.0, 0.0, 1.0, 'sine', rtol=1e-12, atol=1e-12,
+                                   amplitude=2.5, frequency=1.0)
+    exact = math.degrees(reference.sol(1.0)[0])
+    assert finals['continuous'] == pytest.approx(exact, abs=1e-3)   # printed to 1e-3 deg
+    assert abs(finals['zero-order-hold'] - exact) > 0.1

@@ -14,9 +14,7 @@ import yaml
 from swingboard_dynamics import (ConfigError, LinkageDynamics, config_from_dict, config_to_dict,
                                  default_config)
 from swingboard_dynamics._kernels import ARRAY, SCALAR
-from swingboard_dynamics.analysis import check_finite
 from swingboard_dynamics.cli import main
-from swingboard_dynamics.kinematics import design_warnings
 
 REPO = pathlib.Path(__file__).resolve().parents[3]
 SHIPPED = yaml.safe_load((REPO / 'config' / 'linkage.yaml').read_text())
@@ -173,6 +171,7 @@ def test_design_near_a_change_point_is_warned_about(capsys, tmp_path):
                                    for line in lines)
     assert 'within 0.604 % of a change point' in lines[0]
     assert 'transmission angle' in lines[1] and '168.' in lines[1]
+    from swingboard_dynamics.kinematics import design_warnings
     assert design_warnings(0.122, 0.326, 0.285, 0.375) == []  # the shipped design
 
 
@@ -192,6 +191,7 @@ def test_freudenstein_kernel_clips_rounding_above_one_at_a_change_point():
 
 
 def test_non_finite_results_are_named():
+    from swingboard_dynamics.analysis import check_finite
     check_finite({'a': 1.0, 'motor': {'rated_torque_margin': math.inf}})
     with pytest.raises(ValueError, match=r'non-finite result analysis.torque_nm.total.peak'):
         check_finite({'torque_nm': {'total': {'peak': math.nan}}})

@@ -50,11 +50,29 @@ def test_evaluation_budget_bounds_the_work():
     assert lengths(again) == lengths(result) and again.evaluations == result.evaluations
 
 
-def test_peak_objective_is_in_epigraph_form(reference):
-    """The peak torque found equals max |tau| of the design (the epigraph variable is tight)
-    and no SLSQP objective sees max|tau| itself."""
+def test_peak_objective_is_in_epigraph_form(reference, monkeypatch):
+    """SLSQP gets the epigraph problem: variables (lengths, s), objective s, constraints
+    s -+ tau_i / scale >= 0 at every sample; the peak found is max |tau| of the design."""
+    import scipy.optimize
     from swingboard_dynamics import LinkageDynamics
     from swingboard_dynamics.analysis import constant_speed_motion
+    seen = []
+    real_minimize = scipy.optimize.minimize
+
+    def spy(fun, x0, **kwargs):
+        seen.append((fun, np.array(x0, dtype=float), kwargs))
+        return real_minimize(fun, x0, **kwargs)
+
+    monkeypatch.setattr(scipy.optimize, 'minimize', spy)
+    optimise_lengths(default_config(), LIMITS, starts=1, seed=7)
+    fun, x0, kwargs = seen[0]
+    assert x0.size == 5                          # four lengths and the epigraph variable
+    z = x0.copy()
+    z[4] += 0.25
+    assert fun(z) == pytest.approx(fun(x0) + 0.25)   # linear in s, blind to the lengths
+    assert fun(np.append(x0[:4] * 1.01, x0[4])) == fun(x0)
+    cons = kwargs['constraints'][0]['fun'](x0)
+    assert cons.size >= 2 * 180 and np.min(cons[-360:]) == pytest.approx(0.0, abs=1e-12)
     _, q, qd, qdd = constant_speed_motion(reference.config.crank_speed, 180)
     torque = LinkageDynamics(reference.config).inverse_dynamics(q, qd, qdd).total
     assert reference.metrics['objective_nm'] == pytest.approx(float(np.max(np.abs(torque))),
