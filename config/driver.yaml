@@ -14,6 +14,11 @@ driver:
     drive_node_id: 2
     master_node_id: 1
     cycle_period: 0.001          # s, SYNC period
+    control_period: 0.004        # s, host control period: in simulation one lockstep step (4 SYNC cycles)
+    lockstep_stall_limit: 2.0    # s WALL CLOCK, simulation only: a step waits this long for an answer, then goes on
+    lockstep_startup_timeout: 30.0  # s wall clock, simulation only: time stays at 0 until the participants are up
+    lockstep_observers: ["recorder"]  # simulation only: nodes that subscribe the board state before time starts
+    realtime_factor: 1.0         # simulation only: simulated s per wall s (0 = as fast as possible; run.sh --realtime-factor)
     drive_heartbeat_period: 0.05 # s
     master_heartbeat_period: 0.05
     heartbeat_timeout_factor: 3.0
@@ -27,7 +32,7 @@ driver:
     following_window: 0.2        # rad
     following_time: 0.1          # s
     stale_hold_cycles: 2
-    stale_fault_cycles: 50       # the bed: 20; sim_can on a shared, loaded host misses TPDO pairs for 20+ ms
+    stale_fault_cycles: 20       # the simulated bed (lockstep) uses the bed's value too
     enable_timeout: 1.0          # s
     quick_stop_deceleration: 4.0 # rad/s^2 at the crank
     command_timeout: 0.02        # s

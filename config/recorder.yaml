@@ -2,7 +2,7 @@
 # The bag goes to <output_directory>/<session_id>/<session_id>_<i>.mcap + metadata.yaml.
 recorder:
   ros__parameters:
-    topics: ["/swingboard/*", "/tf", "/robot_description", "/diagnostics", "/parameter_events", "/rosout"]  # glob patterns
+    topics: ["/swingboard/*", "/clock", "/tf", "/robot_description", "/diagnostics", "/parameter_events", "/rosout"]  # glob patterns; /clock: the simulated bed's clock (replay)
     output_directory: "runs"          # run.sh passes its run directory
     session_id: ""                    # "" = session-<UTC time>, e.g. session-20260101T120000Z
     compression: "zstd"               # zstd | lz4 | none (per MCAP chunk)

@@ -3,8 +3,10 @@
 Real node processes on real topics; faults are caused from outside the way they happen in the
 field: a node process killed, the e-stop service, implausible setpoints on the topic, and CAN
 faults injected into the emulated drive through the driver's fault-injection service. Bounds are
-generous liveness bounds (the machine is shared); the reaction figures are measured by
-bench/bench_system.py and bench/bench_safety.py.
+liveness bounds on the bed's clock (simulated time in lockstep: a host stall slows the bed, it
+never trips a watchdog; a dead process is caught by the strict simulated-time watchdogs once the
+lockstep's wall-clock stall limit lets time go on without it); the reaction figures are measured
+by bench/bench_system.py and bench/bench_safety.py.
 """
 import math
 import signal
@@ -21,7 +23,7 @@ pytestmark = [pytest.mark.node, pytest.mark.slow]
 
 ZERO_TORQUE_BOUND = 1.0      # s, liveness bound from the fault to zero torque for good
 CATEGORY_1_BOUND = 3.0       # s, quick-stop ramp + disable (ramp bound is the drive's 0x6085)
-CAN_FAULT_BOUND = 2.0        # s, the simulated bed's heartbeat timeout (0.5 s) plus host stalls
+CAN_FAULT_BOUND = 0.5        # s, the bed's heartbeat timeout (0.15 s) and RPDO deadline, with margin
 
 
 def _run_until_moving(session, seconds=4.0):
@@ -33,7 +35,7 @@ def _run_until_moving(session, seconds=4.0):
         status = session.latest.get("session")
         if status is not None and status.state_name in ("WARMUP", "RUNNING"):
             break
-    session.client.spin_for(seconds)
+    session.spin_until_time(session.now() + seconds)
     assert session.latest["session"].state_name in ("WARMUP", "RUNNING"), session.latest["session"]
 
 
@@ -95,10 +97,10 @@ def _finish(session, read_bag):
 def test_emergency_stop_mid_session_is_a_category_1_stop_recorded_in_the_bag(bed, read_bag):
     session = bed("--cycles", "3")
     _run_until_moving(session)
-    t_fault = time.time()
+    t_fault = session.now()
     response = session.client.call(Command, names.EMERGENCY_STOP, Command.Request(reason="therapist test"))
     assert response.success
-    session.client.spin_for(CATEGORY_1_BOUND + 1.0)
+    session.spin_until_time(t_fault + CATEGORY_1_BOUND + 1.0)
     bag = _finish(session, read_bag)
 
     stops = _stops_after(bag, t_fault)
@@ -116,9 +118,9 @@ def test_emergency_stop_mid_session_is_a_category_1_stop_recorded_in_the_bag(bed
 def test_killing_a_node_process_ends_in_zero_torque(bed, read_bag, victim):
     session = bed("--cycles", "3")
     _run_until_moving(session)
-    t_fault = time.time()
+    t_fault = session.now()
     session.processes.get(victim).process.send_signal(signal.SIGKILL)
-    session.client.spin_for(2.0)
+    session.spin_until_time(t_fault + 2.0)
     bag = _finish(session, read_bag)
 
     off = _torque_off_time(bag, t_fault)
@@ -139,14 +141,14 @@ def test_nan_setpoints_stop_the_bed(bed, read_bag):
     session = bed("--cycles", "3")
     _run_until_moving(session)
     publisher = session.client.node.create_publisher(TherapySetpoint, names.SETPOINT, CONTROL)
-    t_fault = time.time()
+    t_fault = session.now()
     for _ in range(50):
         bad = TherapySetpoint(crank_angle=math.nan, crank_velocity=math.nan, crank_acceleration=math.nan,
                               board_angle=math.nan, profile="head")
-        bad.header.stamp = session.client.node.get_clock().now().to_msg()
+        bad.header.stamp.sec, bad.header.stamp.nanosec = divmod(round(session.now() * 1e9), 1_000_000_000)
         publisher.publish(bad)
         session.client.spin_for(0.005)
-    session.client.spin_for(2.0)
+    session.spin_until_time(session.now() + 2.0)
     bag = _finish(session, read_bag)
 
     stops = _stops_after(bag, t_fault)
@@ -168,10 +170,10 @@ def test_nan_setpoints_stop_the_bed(bed, read_bag):
 def test_can_faults_end_in_zero_torque_and_are_latched_and_reported(bed, read_bag, command, fault):
     session = bed("--cycles", "3", "--backend", "sim_can", "--set", "driver:fault_injection:=true")
     _wait_holding(session)      # the drive enabled and carrying the board: torque is being given
-    t_fault = time.time()
+    t_fault = session.now()
     response = session.client.call(InjectFault, f"/{names.DRIVER}/inject_fault", command)
     assert response.success, response.message
-    session.client.spin_for(2.5)
+    session.spin_until_time(t_fault + 2.5)
     bag = _finish(session, read_bag)
 
     assert _torque_off_time(bag, t_fault) - t_fault < CAN_FAULT_BOUND

@@ -36,7 +36,7 @@ def test_speed_change_applies_smoothly_and_an_invalid_range_changes_nothing(bed,
     assert not refused.successful and "flexion" in refused.reason
     accepted = _set(session, "board_speed_deg_s", 8.0)
     assert accepted.successful, accepted.reason
-    t_change = time.time()
+    t_change = session.now()
 
     outcome = session.follow_session(timeout_sec=120.0)
     codes = session.close()

@@ -81,7 +81,7 @@ def parse_overrides(entries, nodes) -> dict[str, list[str]]:
 def bed_nodes(config_dir, output_directory, session_id: str, *, profile: str | None = None,
               cycles: int = DEFAULT_CYCLES, backend: str = "plant", params_files=(), overrides=(),
               live_view: bool = False, course_id: str | None = None,
-              safety_key_file=None) -> list[NodeLaunch]:
+              safety_key_file=None, realtime_factor: float = 1.0, start_at: float = -1.0) -> list[NodeLaunch]:
     """The nodes of the bed in start order, each with its parameter files and assignments.
 
     Parameters
@@ -108,7 +108,15 @@ def bed_nodes(config_dir, output_directory, session_id: str, *, profile: str | N
         The bed's safety key (``swingboard_common.safety_auth``), given to the nodes that sign or
         check the safety heartbeat and the session status.
 
+    realtime_factor : float
+        Simulated backends: simulated s per wall-clock s the driver paces to (0 = as fast as possible).
+    start_at : float
+        Simulated backends: simulated time at which the session starts by itself (< 0: by the service).
+
     The driver may write (candump log) only into the run directory ``<output_directory>/<session_id>``.
+    On the simulated backends every node but the observers (recorder, live view) runs with
+    ``use_sim_time:=true`` on the driver's /clock, in lockstep (docs/architecture.md, "Timing"); the
+    bed's own values in ``config/<node>.yaml`` apply unchanged.
     """
     if backend not in BACKENDS:
         raise BedOptionsError(f"backend {backend!r} is not one of {', '.join(BACKENDS)}")
@@ -126,9 +134,17 @@ def bed_nodes(config_dir, output_directory, session_id: str, *, profile: str | N
     if safety_key_file is not None:
         for node in SAFETY_KEY_NODES:
             own.setdefault(node, []).append(f"safety_key_file:={safety_key_file}")
-    # The simulated bed runs on a shared computer: its timing tolerances (config/sim_timing.yaml).
-    timing = [str(config_dir / "sim_timing.yaml")] if backend != "socketcan" else []
-    return [NodeLaunch(node, PACKAGES[node], tuple([str(config_dir / f"{node}.yaml"), *timing, *params_files]),
+    if backend != "socketcan":
+        # One clock: the driver's simulated /clock, in lockstep. The recorder and the live view
+        # observe on wall time (the recorder's log times are receive times; the bag's clock is the
+        # recorded /clock), so the recorder records from the start of simulated time.
+        own[names.DRIVER].append(f"realtime_factor:={float(realtime_factor)}")
+        if start_at >= 0.0:
+            own[names.TRAJECTORY_GENERATOR].append(f"start_at:={float(start_at)}")
+        for node in nodes:
+            if node not in (names.RECORDER, names.FOXGLOVE_BRIDGE):
+                own.setdefault(node, []).append("use_sim_time:=true")
+    return [NodeLaunch(node, PACKAGES[node], tuple([str(config_dir / f"{node}.yaml"), *params_files]),
                        tuple(own.get(node, []) + user.get(node, []))) for node in nodes]
 
 

@@ -7,6 +7,12 @@ therapy session for the requested cycles with a live progress line, then shuts d
 session stop (return to rest), driver deactivate (controlled stop, disable), nodes ended by PID,
 recorder last so its bag closes with everything in it. Ctrl-C at any point does the same ordered
 shutdown. Finally the session report is written beside the bag and its summary printed.
+
+On the simulated backends (``plant``, ``sim_can``) every node runs with ``use_sim_time:=true`` on the
+``/clock`` the driver publishes in lockstep (docs/architecture.md, "Clock and lockstep"), paced to
+``--realtime-factor`` (1 = real time, 0 = as fast as the host allows); the progress line and the
+summary show the real-time factor achieved. The bed's own values in ``config/<node>.yaml`` apply
+unchanged. ``socketcan`` (the bed) runs on wall time.
 """
 from __future__ import annotations
 
@@ -25,6 +31,8 @@ import time
 
 from lifecycle_msgs.msg import State, Transition
 from lifecycle_msgs.srv import ChangeState, GetState
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
 from swingboard_common import names, safety_auth
 from swingboard_common.qos import CONTROL, LATCHED, STATUS
 from swingboard_msgs.msg import ControllerState, SafetyStatus, SessionStatus
@@ -48,9 +56,10 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--profile", choices=["head", "arm"],
                         help="exercise profile (default: the params file's, head); choosing one loads its defaults")
     parser.add_argument("--cycles", type=int, default=2, help="therapy cycles (default 2)")
-    parser.add_argument("--backend", choices=["sim_can", "plant", "socketcan"], default="plant",
-                        help="driver backend: plant (default: the simulated bed without CAN), sim_can "
-                             "(the CiA 402 master over a virtual bus to an emulated drive), socketcan")
+    parser.add_argument("--backend", choices=["sim_can", "plant", "socketcan"], default="sim_can",
+                        help="driver backend: sim_can (default: the CiA 402 master over a virtual bus to an "
+                             "emulated drive, stepped in lockstep by the master's SYNC), plant (the simulated "
+                             "bed without CAN), socketcan (the bed)")
     parser.add_argument("--hardware", action="store_true", help="the real bed: --backend socketcan")
     parser.add_argument("--params-file", action="append", default=[], metavar="YAML",
                         help="extra params file for every node (e.g. a therapist preset)")
@@ -63,6 +72,12 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--course-id", type=_course_id, default=None,
                         help="patient/course id (letters, digits, . _ -; no personal data): recorded with the "
                              "session; swingboard-report --course DIR groups sessions by it")
+    parser.add_argument("--realtime-factor", type=float, default=1.0, metavar="F",
+                        help="simulated backends: simulated seconds per wall-clock second (default 1 = real "
+                             "time; 0 = as fast as the host allows, for tests and benchmarks)")
+    parser.add_argument("--start-at", type=float, default=-1.0, metavar="S",
+                        help="simulated backends: the session starts by itself at simulated time S (the same "
+                             "in every run: a reproducible session) instead of by the start service")
     parser.add_argument("--no-report", action="store_true", help="skip the session report")
     parser.add_argument("--domain", type=int, metavar="N",
                         help="ROS domain id of this bed (default: $ROS_DOMAIN_ID, else 0); one bed per domain")
@@ -105,7 +120,9 @@ def planned_nodes(args, config_dir: pathlib.Path, run_dir: pathlib.Path,
                              cycles=args.cycles, backend="socketcan" if args.hardware else args.backend,
                              params_files=args.params_file, overrides=args.set,
                              live_view=getattr(args, "live_view", False),
-                             course_id=getattr(args, "course_id", None), safety_key_file=safety_key_file)
+                             course_id=getattr(args, "course_id", None), safety_key_file=safety_key_file,
+                             realtime_factor=getattr(args, "realtime_factor", 1.0),
+                             start_at=getattr(args, "start_at", -1.0))
     except bed.BedOptionsError as error:
         raise BringupError(str(error)) from None
 
@@ -122,6 +139,16 @@ class Session:
         self.tracking_errors: list[float] = []
         self.interrupted = False
         self.nodes = START_ORDER + ([names.FOXGLOVE_BRIDGE] if getattr(args, "live_view", False) else [])
+        self.clock_samples: list[tuple[float, float]] = []   # (wall s, simulated s) of /clock
+        self.first_clock: tuple[float, float] | None = None
+
+    @property
+    def simulated(self) -> bool:
+        return not self.args.hardware and self.args.backend != "socketcan"
+
+    @property
+    def start_at(self) -> float:
+        return getattr(self.args, "start_at", -1.0)
 
     # --- bring-up -------------------------------------------------------------------------
     def start_nodes(self, config_dir: pathlib.Path) -> None:
@@ -167,6 +194,37 @@ class Session:
         node.create_subscription(SafetyStatus, names.SAFETY_STATUS,
                                  lambda m: self.latest.__setitem__("safety", m), STATUS)
         node.create_subscription(ControllerState, names.CONTROLLER_STATE, self._on_controller_state, CONTROL)
+        node.create_subscription(Clock, "/clock", self._on_clock,
+                                 QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))
+
+    def _on_clock(self, message: Clock) -> None:
+        sample = (time.monotonic(), message.clock.sec + message.clock.nanosec * 1e-9)
+        if self.first_clock is None:
+            self.first_clock = sample
+        self.clock_samples.append(sample)
+        while len(self.clock_samples) > 2 and sample[0] - self.clock_samples[0][0] > 2.0:
+            self.clock_samples.pop(0)
+
+    def now(self) -> float:
+        """The bed's time, s: the simulated time of the newest /clock (simulated backends), else
+        the system clock (the stamps of the bed's messages are on the same clock)."""
+        if self.simulated:
+            return self.clock_samples[-1][1] if self.clock_samples else 0.0
+        return time.time()
+
+    def spin_until_time(self, instant: float, timeout_sec: float = 60.0) -> None:
+        """Spin until the bed's clock (:meth:`now`) reaches ``instant`` (at most ``timeout_sec`` s)."""
+        deadline = time.monotonic() + timeout_sec
+        while self.now() < instant and time.monotonic() < deadline and not self.interrupted:
+            self.client.spin_for(0.05)
+
+    def realtime_factor(self, overall: bool = False) -> float | None:
+        """Simulated s per wall-clock s over the last 2 s (or since the first /clock); None on wall time."""
+        if not self.clock_samples:
+            return None
+        first, last = (self.first_clock if overall else self.clock_samples[0]), self.clock_samples[-1]
+        wall = last[0] - first[0]
+        return (last[1] - first[1]) / wall if wall > 0 else None
 
     def _on_controller_state(self, message: ControllerState) -> None:
         if not message.zero_torque_reason:
@@ -226,8 +284,9 @@ class Session:
 
     # --- the session ----------------------------------------------------------------------
     def run_session(self, timeout_sec: float) -> str:
-        """Start the session and follow it to its end; returns how it ended."""
-        self.command(names.SESSION_START, f"swingboard-session: {self.args.cycles} cycles")
+        """Start the session (or let it start at ``--start-at``) and follow it to its end."""
+        if not (self.simulated and self.start_at >= 0.0):
+            self.command(names.SESSION_START, f"swingboard-session: {self.args.cycles} cycles")
         return self.follow_session(timeout_sec)
 
     def follow_session(self, timeout_sec: float) -> str:
@@ -278,6 +337,9 @@ class Session:
         errors = self.tracking_errors[-2000:]
         rms = math.degrees(math.sqrt(sum(e * e for e in errors) / len(errors))) if errors else float("nan")
         line = f"{format_status(self.latest)} | tracking RMS {rms:.3f} deg"
+        factor = self.realtime_factor()
+        if factor is not None:
+            line += f" | sim t {self.clock_samples[-1][1]:.1f} s, realtime factor {factor:.2f}"
         print(("\r" + line + "\x1b[K") if sys.stdout.isatty() else line, end="" if sys.stdout.isatty() else "\n",
               flush=True)
 
@@ -430,6 +492,10 @@ def _run(args) -> int:
             print()
         codes = session.close()
     print(f"swingboard-session: session {outcome}")
+    factor = session.realtime_factor(overall=True)
+    if factor is not None:
+        print(f"simulated time {session.clock_samples[-1][1]:.2f} s at a realtime factor of {factor:.2f} "
+              f"(asked: {args.realtime_factor:g}{', as fast as possible' if args.realtime_factor == 0 else ''})")
     print("node exit codes: " + ", ".join(f"{name}={code}" for name, code in codes.items()))
     print(f"logs: {run_dir / 'logs'}")
     if not args.no_report and (run_dir / "metadata.yaml").exists():   # no bag when nothing started

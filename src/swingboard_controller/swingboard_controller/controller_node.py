@@ -17,7 +17,6 @@ Parameters: docs/controller.md and config/controller.yaml.
 from __future__ import annotations
 
 import math
-import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.node import Node
@@ -28,6 +27,7 @@ from swingboard_common.entry import run_node
 from swingboard_common.parameters import ParameterSpec, declare_parameters, validate_choices
 from swingboard_common.safety_auth import SafetyKeyError, StatusAuthenticator, key_from_parameter
 from swingboard_common.session_limits import FixedLimit, SessionLimits
+from swingboard_common.simtime import stamp_ns, take_queued, uses_sim_time
 from swingboard_dynamics import ConfigError, LinkageDynamics, PatientLoad, default_config, load_config
 from swingboard_msgs.msg import (BoardState, ControllerState, LoadEstimate, SafetyStatus, SessionStatus,
                                  TherapySetpoint, TorqueCommand)
@@ -162,14 +162,23 @@ class ControllerNode(Node):
         self._profile = "head"
         self._controller = self._make_controller(parts)
 
-        self._setpoint = None            # (msg, received monotonic)
+        # Every time is the node clock's (simulated time with use_sim_time, see swingboard_common.simtime).
+        self._setpoint = None            # (msg, received)
         self._hold = None                # Reference frozen at the measured position (setpoint stale)
-        self._safety = None              # (level, stamp s, received monotonic, sequence changed at)
+        self._safety = None              # (level, stamp s, received, sequence changed at)
         self._last_sequence = None
-        self._last_board = None          # (stamp s, received monotonic)
+        self._last_board = None          # (stamp s, received)
         self._drive_applying = False
         self._reason_key = None
-        self._reason_reported = {}       # zero-torque cause -> monotonic time of its last event
+        self._reason_reported = {}       # zero-torque cause -> time of its last event
+        # Lockstep (simulated time): the command answering board state k is computed with the
+        # setpoint and safety status of step k, which answer the same board state; while a
+        # participant answers every step ("in step") the controller waits for its answer.
+        self._lockstep = uses_sim_time(self)
+        self._pending = None             # board state waiting for the step's setpoint / safety status
+        self._answer_stamp = {"setpoint": -1, "safety": -1}
+        self._in_step = {"setpoint": True, "safety": True}
+        self._last_board_ns = -1
         self._counts = {"cycles": 0, "zero_torque": 0, "saturated": 0, "load_reversals": 0}
 
         self._torque_pub = self.create_publisher(TorqueCommand, names.TORQUE_COMMAND, qos.CONTROL)
@@ -177,7 +186,8 @@ class ControllerNode(Node):
         self._estimate_pub = self.create_publisher(LoadEstimate, names.LOAD_ESTIMATE, qos.LATCHED)
         self._events_pub = self.create_publisher(String, names.EVENTS, qos.STATUS)
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, names.DIAGNOSTICS, qos.STATUS)
-        self.create_subscription(BoardState, names.BOARD_STATE, self._on_board_state, qos.CONTROL_LATEST)
+        self._board_subscription = self.create_subscription(BoardState, names.BOARD_STATE, self._on_board_state,
+                                                            qos.CONTROL_LATEST)
         self.create_subscription(TherapySetpoint, names.SETPOINT, self._on_setpoint, qos.CONTROL_LATEST)
         self.create_subscription(SafetyStatus, names.SAFETY_STATUS, self._on_safety, qos.STATUS)
         self._session_limits = SessionLimits(FIXED_IN_SESSION)
@@ -263,7 +273,8 @@ class ControllerNode(Node):
 
     # ----- inputs -----
     def _on_setpoint(self, msg: TherapySetpoint) -> None:
-        self._setpoint = (msg, time.monotonic())
+        self._setpoint = (msg, self._now())
+        self._answered("setpoint", msg)
         if msg.profile in PROFILES and msg.profile != self._profile:
             self._profile = msg.profile
             self._controller.set_load(self._loads[msg.profile])
@@ -282,11 +293,50 @@ class ControllerNode(Node):
             if self._safety_auth.rejected == 1:
                 self._event("controller: a SafetyStatus that is not authentic was ignored (reported once)")
             return
-        received = time.monotonic()
+        received = self._now()
         changed_at = received if msg.sequence != self._last_sequence else (
             self._safety[3] if self._safety else None)
         self._last_sequence = msg.sequence
         self._safety = (msg.level, stamp_seconds(msg.header.stamp), received, changed_at)
+        self._answered("safety", msg)
+
+    # ----- lockstep -----
+    def _answered(self, name: str, msg) -> None:
+        """A setpoint / safety status arrived: compute the board state that waited for it."""
+        if not self._lockstep:
+            return
+        stamp = stamp_ns(msg.header.stamp)
+        self._answer_stamp[name] = max(self._answer_stamp[name], stamp)
+        board = self._pending
+        if board is not None and stamp >= stamp_ns(board.header.stamp):
+            self._in_step[name] = True
+        elif board is None and stamp >= self._last_board_ns:
+            self._in_step[name] = True
+        if board is not None and not self._waiting(board):
+            self._pending = None
+            self._compute(board)
+
+    def _waiting(self, board: BoardState) -> list[str]:
+        stamp = stamp_ns(board.header.stamp)
+        return [name for name, in_step in self._in_step.items() if in_step and self._answer_stamp[name] < stamp]
+
+    def _on_board_state(self, msg: BoardState) -> None:
+        self._last_board = (stamp_seconds(msg.header.stamp), self._now())
+        self._last_board_ns = stamp_ns(msg.header.stamp)
+        if self._lockstep:
+            if self._pending is not None:
+                # The driver went on without this controller's answer (its stall limit): the
+                # participants it waited for are out of step until they answer a step again.
+                for name in self._waiting(self._pending):
+                    self._in_step[name] = False
+                    self._event(f"controller: lockstep: no {name} answering the board state of "
+                                f"t = {self._last_board[0]:.3f} s: not waiting for it until it answers again")
+                pending, self._pending = self._pending, None
+                self._compute(pending)
+            if self._waiting(msg):
+                self._pending = msg
+                return
+        self._compute(msg)
 
     def _now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
@@ -304,10 +354,12 @@ class ControllerNode(Node):
             return "safety status STOP"
         return ""
 
-    def _on_board_state(self, msg: BoardState) -> None:
-        now, monotonic = self._now(), time.monotonic()
+    def _compute(self, msg: BoardState) -> None:
         stamp = stamp_seconds(msg.header.stamp)
-        self._last_board = (stamp, monotonic)
+        # The computation's time: the node clock, or in lockstep the board state's own instant
+        # (the clock message of the step may be taken after the board state).
+        now = max(self._now(), stamp) if self._lockstep else self._now()
+        monotonic = now
         reason = self._inhibit_reason(now, monotonic)
         setpoint = self._setpoint[0] if self._setpoint else None
         if reason:
@@ -332,7 +384,7 @@ class ControllerNode(Node):
             board_error = self._dynamics.linkage.board_angle(self._hold.crank_angle) - msg.board_angle
         else:
             board_error = setpoint.board_angle - msg.board_angle if setpoint is not None else 0.0
-        self._publish(result, board_error)
+        self._publish(result, board_error, msg.header.stamp if self._lockstep else None)
 
     def _reference(self, now: float, monotonic: float, board: BoardState) -> Reference:
         """The setpoint's reference while it is fresh, else a hold at the measured crank angle."""
@@ -353,20 +405,22 @@ class ControllerNode(Node):
 
     def _watchdog(self) -> None:
         max_age = self._values["max_state_age"]
+        take_queued(self._board_subscription, self._on_board_state)   # judge the newest board state
         if self._last_board is None:
             reason = "no board state received"
         else:
             stamp, received = self._last_board
-            age = max(self._now() - stamp, time.monotonic() - received)
+            now = self._now()
+            age = max(now - stamp, now - received)
             if age <= max_age:
                 return
             reason = f"board state stale: age {age * 1e3:.1f} ms > {max_age * 1e3:.1f} ms"
         self._publish(self._controller.inhibit(reason), 0.0)
 
     # ----- outputs -----
-    def _publish(self, result, board_angle_error: float) -> None:
+    def _publish(self, result, board_angle_error: float, stamp=None) -> None:
         output = result.output
-        now_msg = self.get_clock().now().to_msg()
+        now_msg = self.get_clock().now().to_msg() if stamp is None else stamp
         mode = self._controller.law.mode
         command = TorqueCommand()
         command.header.stamp = now_msg
@@ -411,7 +465,7 @@ class ControllerNode(Node):
             self._reason_key = key
             # One event per cause and EVENT_REPEAT_TIME: causes alternating every cycle (a late
             # state while the drive is disabled) must not flood the event log.
-            now = time.monotonic()
+            now = self._now()
             if now - self._reason_reported.get(key, -math.inf) >= EVENT_REPEAT_TIME:
                 self._reason_reported[key] = now
                 self._event(f"controller: zero torque: {output.zero_torque_reason}" if key

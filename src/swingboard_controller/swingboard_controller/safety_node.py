@@ -11,11 +11,18 @@ in order): rclpy's executor costs about twice as much CPU per message. Their sub
 this node's own (``ros2 node info /safety_monitor`` lists them) in a
 :class:`~swingboard_common.intake.TakenByThread` callback group, which no executor runs.
 Everything else runs in the executor; one lock serialises both threads' use of the monitor.
+
+Simulated time (``use_sim_time``, the simulated bed's lockstep): the monitor answers every
+BoardState with the SafetyStatus stamped at its instant, having judged, in stamp order, every
+setpoint and torque command of the steps before (it waits for the ones answering the previous
+board state while their publishers are in step), so its verdict is the same in every run. Every
+time it judges with is the instant of the message at hand (or the node clock, if later). There is
+no status timer then: simulated time only moves with the board state.
 """
 from __future__ import annotations
 
+import collections
 import threading
-import time
 import traceback
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -28,6 +35,7 @@ from swingboard_common.entry import run_node
 from swingboard_common.intake import TakenByThread, taken_by_thread
 from swingboard_common.parameters import ParameterSpec, declare_parameters, validate_parameters
 from swingboard_common.safety_auth import SafetyKeyError, StatusAuthenticator, key_from_parameter, sign_safety
+from swingboard_common.simtime import stamp_ns, to_stamp, uses_sim_time
 from swingboard_controller.safety_checks import LEVEL_OK, LEVEL_STOP, LEVEL_WARN
 from swingboard_controller.safety_monitor import (LIMIT_DEFINITIONS, LIMITS_BY_NAME, BoardSample, SafetyLimits,
                                                   SafetyMonitor, SetpointSample, TorqueSample,
@@ -52,6 +60,7 @@ BASE_SPECS = (
     ParameterSpec("patient_load_distance", 0.40, "m, patient load centre of mass from D along the rocker "
                   "(used when patient_load_mass >= 0)", 0.0, 2.0, read_only=True),
 )
+FUTURE_NS = 1_000_000_000   # lockstep: an input stamped this far beyond the board state is judged at once
 _DIAGNOSTIC_LEVEL = {LEVEL_OK: DiagnosticStatus.OK, LEVEL_WARN: DiagnosticStatus.WARN,
                      LEVEL_STOP: DiagnosticStatus.ERROR}
 
@@ -105,9 +114,16 @@ def torque_sample(message: TorqueCommand, received: float | None = None) -> Torq
 class SafetyMonitorNode(Node):
     """The safety monitor on the graph (see the module docstring)."""
 
-    def __init__(self, context=None, clock=time.monotonic, **kwargs):
+    def __init__(self, context=None, clock=None, **kwargs):
         super().__init__(names.SAFETY_MONITOR, context=context, **kwargs)
-        self._now = clock
+        # Every time is the node clock's (simulated time with use_sim_time); tests may inject one.
+        self._clock_now = clock or (lambda: self.get_clock().now().nanoseconds * 1e-9)
+        self._lockstep = uses_sim_time(self)
+        self._instant_ns = 0                  # lockstep: the instant of the message being judged
+        self._queued = {name: collections.deque() for name in ("board", "setpoint", "torque")}
+        self._answer_ns = {"setpoint": -1, "torque": -1}
+        self._in_step = {"setpoint": True, "torque": True}
+        self._previous_board_ns = -1
         base = declare_parameters(self, BASE_SPECS)
         try:
             self._key = key_from_parameter(base["safety_key_file"])
@@ -138,11 +154,14 @@ class SafetyMonitorNode(Node):
             (BoardState, names.BOARD_STATE, self._on_board_state),
             (TherapySetpoint, names.SETPOINT, self._on_setpoint),
             (TorqueCommand, names.TORQUE_COMMAND, self._on_torque_command))]
+        self._input_names = {id(subscription): name for (subscription, _), name in
+                             zip(self._inputs, ("board", "setpoint", "torque"))}
         self.create_subscription(Bool, names.HAND_SWITCH, self._on_hand_switch, qos.STATUS)
         self.create_subscription(SessionStatus, names.SESSION_STATUS, self._on_session_status, qos.LATCHED)
         self.create_service(Command, names.EMERGENCY_STOP, self._on_emergency_stop)
         self.create_service(Command, names.SAFETY_RESET, self._on_reset)
-        self.create_timer(1.0 / base["publish_rate"], self._on_status_timer)
+        if not self._lockstep:
+            self.create_timer(1.0 / base["publish_rate"], self._on_status_timer)
         self.create_timer(1.0 / base["diagnostics_rate"], self._on_diagnostics_timer)
         self._guarded("start-up", lambda now: self.monitor.evaluate(now), always_publish=True)
         self._stop_intake = threading.Event()
@@ -162,12 +181,58 @@ class SafetyMonitorNode(Node):
             try:
                 for subscription, handler in self._inputs:
                     while (taken := subscription.handle.take_message(subscription.msg_type, False)) is not None:
-                        handler(taken[0])
+                        if self._lockstep:
+                            self._queue(self._input_names[id(subscription)], taken[0])
+                        else:
+                            handler(taken[0])
+                if self._lockstep:
+                    self._judge_steps()
             except Exception as error:  # shutting down (context gone), or a take failed
                 if self._stop_intake.is_set() or not self.context.ok():
                     return
                 with self._lock:
                     self.monitor.internal_error(f"taking input messages failed: {error}", self._now())
+
+    # ------------------------------------------------------------- lockstep
+    def _now(self) -> float:
+        now = self._clock_now()
+        return max(now, self._instant_ns * 1e-9) if self._lockstep else now
+
+    def _queue(self, name: str, message) -> None:
+        self._queued[name].append(message)
+        if name != "board":
+            stamp = stamp_ns(message.header.stamp)
+            self._answer_ns[name] = max(self._answer_ns[name], stamp)
+            if stamp >= self._previous_board_ns:
+                self._in_step[name] = True
+
+    def _judge_steps(self) -> None:
+        """Judge the queued inputs in stamp order; answer each board state with a status."""
+        boards = self._queued["board"]
+        while boards:
+            board_ns = stamp_ns(boards[0].header.stamp)
+            waiting = [name for name, in_step in self._in_step.items()
+                       if in_step and self._previous_board_ns >= 0 and self._answer_ns[name] < self._previous_board_ns]
+            if waiting:
+                if len(boards) == 1:
+                    return                       # the previous step's answers are still to come
+                for name in waiting:             # the driver went on without them (its stall limit)
+                    self._in_step[name] = False
+            # Before the board state: what was stamped before it, and what claims a time far
+            # beyond it (judged at once: its stamp is implausible, it belongs to no step).
+            earlier = sorted(((stamp_ns(m.header.stamp), order, m) for order, name in enumerate(("setpoint", "torque"))
+                              for m in self._queued[name]
+                              if not 0 <= stamp_ns(m.header.stamp) - board_ns <= FUTURE_NS),
+                             key=lambda item: (item[0], item[1]))
+            for stamp, order, message in earlier:
+                self._queued[("setpoint", "torque")[order]].remove(message)
+                self._instant_ns = max(self._instant_ns, min(stamp, board_ns))
+                (self._on_setpoint if order == 0 else self._on_torque_command)(message)
+            message = boards.popleft()
+            self._instant_ns = max(self._instant_ns, board_ns)
+            self._guarded("board state", lambda now: self.monitor.board_state(board_sample(message, self._stamp_now()), now),
+                          always_publish=True)
+            self._previous_board_ns = board_ns
 
     @staticmethod
     def _model(base):
@@ -252,13 +317,16 @@ class SafetyMonitorNode(Node):
 
     def _publish_status(self) -> None:
         verdict = self.monitor.verdict
-        now_ros = self.get_clock().now()
         now = self._now()
+        now_ns = self.get_clock().now().nanoseconds
+        if self._lockstep:
+            now_ns = max(now_ns, self._instant_ns)      # the instant judged: the step this answers
+            now = now_ns * 1e-9
         message = SafetyStatus(level=verdict.level, stop_category=verdict.stop_category, latched=verdict.latched)
-        message.header.stamp = now_ros.to_msg()
+        to_stamp(message.header.stamp, now_ns)
         # no spatial data: no frame (docs/architecture.md, "Frames")
         for active in verdict.faults:
-            since = now_ros.nanoseconds - int(max(0.0, now - active.since) * 1e9)
+            since = now_ns - int(max(0.0, now - active.since) * 1e9)
             fault = Fault(code=active.fault.code, name=active.fault.name, text=active.text, level=active.level,
                           stop_category=active.fault.category)
             fault.since.sec, fault.since.nanosec = divmod(max(0, since), 1_000_000_000)

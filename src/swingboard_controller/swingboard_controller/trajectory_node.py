@@ -1,8 +1,9 @@
 """``trajectory_generator`` node: a thin rclpy shell around :class:`~swingboard_controller.session.Session`.
 
 Publishes ``TherapySetpoint`` on its own timer at ``control_rate`` (sampling the session at the
-true ``time.monotonic()``: a late tick samples where the profile is now, it never jumps or
-bursts), ``SessionStatus`` at ``status_rate`` (transient-local) and at once after a command,
+node clock's present time: a late tick samples where the profile is now, it never jumps or
+bursts); on simulated time (``use_sim_time``, the lockstep of the simulated bed) it answers every
+BoardState with the setpoint sampled at that board state's instant instead, ``SessionStatus`` at ``status_rate`` (transient-local) and at once after a command,
 ``/swingboard/events`` and ``/diagnostics``. Subscribes ``BoardState`` (the measured, unwrapped
 crank angle: nothing is published before the first one) and ``SafetyStatus`` (STOP, or no fresh
 status within ``safety_timeout``, freezes the reference at the measured position). Serves the
@@ -26,6 +27,7 @@ from swingboard_common import names, qos
 from swingboard_common.entry import run_node
 from swingboard_common.parameters import ParameterSpec, declare_parameters, validate_parameters
 from swingboard_common.safety_auth import SafetyKeyError, StatusAuthenticator, key_from_parameter, sign_session
+from swingboard_common.simtime import stamp_ns, take_queued, to_stamp, uses_sim_time
 from swingboard_controller import session as sm
 from swingboard_controller.therapy_profiles import (PROFILES, READ_ONLY, SETTINGS, PresetError,
                                                     TherapySettings, for_profile, load_preset)
@@ -46,6 +48,9 @@ NODE_SPECS = (
     ParameterSpec("safety_key_file", "", "path of the bed's safety key (swingboard-session creates it, "
                   "mode 0600): SessionStatus is signed with it and only SafetyStatus authenticated with "
                   "it is taken; empty = authentication off (development only)", read_only=True),
+    ParameterSpec("start_at", -1.0, "s of the node clock at which a session starts by itself (once; the "
+                  "simulated bed's reproducible sessions); < 0 = only the start service starts one", -1.0, 1e6,
+                  read_only=True),
     ParameterSpec("preset", "", "load a therapist preset (file name in presets_directory, without .yaml, "
                   "or a path); refused while a session runs; empty = none"),
     ParameterSpec("course_id", "", "patient/course id the user chooses (no personal data): recorded with "
@@ -68,9 +73,11 @@ def setting_specs(settings: TherapySettings) -> list[ParameterSpec]:
 class TrajectoryGeneratorNode(Node):
     """The therapy trajectory generator on the graph (see the module docstring)."""
 
-    def __init__(self, context=None, clock=time.monotonic, **kwargs):
+    def __init__(self, context=None, clock=None, **kwargs):
         super().__init__(names.TRAJECTORY_GENERATOR, context=context, **kwargs)
-        self._now = clock
+        # Every time is the node clock's (simulated time with use_sim_time); tests may inject one.
+        self._now = clock or (lambda: self.get_clock().now().nanoseconds * 1e-9)
+        self._lockstep = uses_sim_time(self)
         self._base = declare_parameters(self, NODE_SPECS)
         try:
             self._key = key_from_parameter(self._base["safety_key_file"])
@@ -98,7 +105,8 @@ class TrajectoryGeneratorNode(Node):
         self._events_publisher = self.create_publisher(String, names.EVENTS, qos.STATUS)
         self._diagnostics_publisher = self.create_publisher(DiagnosticArray, names.DIAGNOSTICS, 10)
         self.create_subscription(BoardState, names.BOARD_STATE, self._on_board_state, qos.CONTROL_LATEST)
-        self.create_subscription(SafetyStatus, names.SAFETY_STATUS, self._on_safety_status, qos.STATUS)
+        self._safety_subscription = self.create_subscription(SafetyStatus, names.SAFETY_STATUS,
+                                                             self._on_safety_status, qos.STATUS)
         for service, command in ((names.SESSION_START, self.session.start),
                                  (names.SESSION_PAUSE, self.session.pause),
                                  (names.SESSION_RESUME, self.session.resume),
@@ -116,7 +124,9 @@ class TrajectoryGeneratorNode(Node):
         self._apply_later: list[Parameter] = []
         self._apply_timer = None
         self._control_period = 1.0 / self._base["control_rate"]
-        self.create_timer(self._control_period, self._on_control_tick)
+        self._started_by_itself = self._base["start_at"] < 0.0
+        if not self._lockstep:
+            self.create_timer(self._control_period, self._on_control_tick)
         self.create_timer(1.0 / self._base["status_rate"], self._publish_status)
         self.create_timer(1.0, self._on_diagnostics_timer)
         self._publish_status()
@@ -130,6 +140,9 @@ class TrajectoryGeneratorNode(Node):
     # ------------------------------------------------------------- inputs
     def _on_board_state(self, message: BoardState) -> None:
         self._guarded("board state", lambda: self.session.observe_board(message.crank_angle))
+        if self._lockstep:
+            # The lockstep: this board state's step needs the setpoint of its instant.
+            self._on_control_tick(stamp_ns(message.header.stamp))
 
     def _on_safety_status(self, message: SafetyStatus) -> None:
         if not self._safety_auth.accept_safety(message):  # forged or replayed: not from our monitor
@@ -202,14 +215,25 @@ class TrajectoryGeneratorNode(Node):
         return pathlib.Path(directory) / f"{preset}.yaml"
 
     # ------------------------------------------------------------- outputs
-    def _on_control_tick(self) -> None:
-        now, stamp = self._now(), self.get_clock().now()   # the stamp is the instant sampled
+    def _on_control_tick(self, instant_ns: int | None = None) -> None:
+        if instant_ns is None:
+            now, stamp_msg = self._now(), self.get_clock().now().to_msg()   # the stamp is the instant sampled
+        else:
+            now = instant_ns * 1e-9
+            stamp_msg = to_stamp(TherapySetpoint().header.stamp, instant_ns)
+        cost_started = time.perf_counter()
+        if not self._started_by_itself and now >= self._base["start_at"]:
+            self._started_by_itself = True
+            self._guarded("start_at", lambda: self.session.start(now, f"start_at {self._base['start_at']:g} s"))
+            self._publish_status()
         if self._previous_tick is not None:
             gap = now - self._previous_tick
             self._longest_gap = max(self._longest_gap, gap)
             self._late_ticks += gap > 1.5 * self._control_period
         self._previous_tick = now
         self._ticks += 1
+        if self._safety_stamp is not None and now - self._safety_stamp > self._base["safety_timeout"]:
+            take_queued(self._safety_subscription, self._on_safety_status)   # judge the newest status
         if (self._safety_stamp is not None and now - self._safety_stamp > self._base["safety_timeout"]
                 and self.session.state in sm.SESSION_STATES):
             self.session.observe_safety(True, "safety status stale (no SafetyStatus within "
@@ -217,14 +241,14 @@ class TrajectoryGeneratorNode(Node):
         outcome = {}
         self._guarded("control tick", lambda: outcome.update(point=self.session.sample(now)))
         point = outcome.get("point")
-        self._sample_time += self._now() - now
+        self._sample_time += time.perf_counter() - cost_started
         if point is None:
             return
         message = TherapySetpoint(crank_angle=point.crank_angle, crank_velocity=point.crank_velocity,
                                   crank_acceleration=point.crank_acceleration, board_angle=point.board_angle,
                                   board_velocity=point.board_velocity, profile=self.session.settings.profile,
                                   cycle_index=point.cycle, phase=point.phase)
-        message.header.stamp = stamp.to_msg()
+        message.header.stamp = stamp_msg
         message.header.frame_id = names.FRAME_GROUND
         self._setpoint_publisher.publish(message)
         if self.session.events:

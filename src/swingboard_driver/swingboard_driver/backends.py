@@ -78,6 +78,24 @@ class Stack:
     fallback_reason: str | None = None
     closers: list = field(default_factory=list)
 
+    # Lockstep (simulated time): on sim_can the master's cycle steps the emulated drive and then
+    # takes its answers, so the frames of a cycle are exchanged in that cycle (no receive threads).
+    def begin_lockstep(self, now: float):
+        if self.emulator is not None:
+            self.emulator.begin_lockstep(now)
+            self.link.begin_lockstep(now)
+
+    def after_cycle(self, now: float):
+        """After the master's cycle at ``now`` (RPDO1 and SYNC sent): the drive answers, the master reads."""
+        if self.emulator is not None:
+            self.emulator.step(now)
+            self.link.poll(now)
+
+    def end_lockstep(self):
+        if self.emulator is not None:
+            self.emulator.end_lockstep()
+            self.link.end_lockstep()
+
     def close(self):
         for close in reversed(self.closers):
             try:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import collections
 import logging
+import math
 import threading
 import time
 from dataclasses import dataclass
@@ -21,6 +22,7 @@ from . import pdo
 from .cia402 import MODE_CYCLIC_SYNCHRONOUS_TORQUE
 from .pdo import NMT_OPERATIONAL
 from .realtime import make_current_thread_realtime
+from .sync_bus import drain, pause_notifier, resume_notifier
 from .units import DriveScaling
 
 logger = logging.getLogger(__name__)
@@ -84,6 +86,7 @@ class CanOpenLink:
         self.drive_heartbeat_at: float | None = None
         self.drive_nmt_state: int | None = None
         self._last_master_heartbeat = 0.0
+        self._lockstep_now: float | None = None    # simulated time of the present cycle, in lockstep
         self.frames_sent = 0
         self.frames_received = 0
         self.bits = 0
@@ -179,6 +182,30 @@ class CanOpenLink:
             time.sleep(0.005)
         raise LinkError(f"drive {self.settings.drive_node_id} did not report OPERATIONAL in its heartbeat")
 
+    # -- lockstep -----------------------------------------------------------------------------
+    def _time(self) -> float:
+        return time.monotonic() if self._lockstep_now is None else self._lockstep_now
+
+    def begin_lockstep(self, now: float):
+        """No receive thread from now on: :meth:`poll` takes the frames once per cycle, on simulated time."""
+        pause_notifier(self.network)
+        self._lockstep_now = now
+        if self.drive_heartbeat_at is not None:
+            self.drive_heartbeat_at = now
+        self._last_master_heartbeat = -math.inf
+
+    def end_lockstep(self):
+        self._lockstep_now = None
+        if self.drive_heartbeat_at is not None:
+            self.drive_heartbeat_at = time.monotonic()
+        self._last_master_heartbeat = 0.0
+        resume_notifier(self.network)
+
+    def poll(self, now: float):
+        """Lockstep: decode the frames waiting on the bus (the drive's answers to this cycle)."""
+        self._lockstep_now = now
+        drain(self.network)
+
     # -- cyclic -----------------------------------------------------------------------------
     def exchange(self, controlword: int, target_torque: int, now: float):
         """Send RPDO1, then SYNC (and the master's heartbeat when due). Raises can.CanError."""
@@ -235,7 +262,7 @@ class CanOpenLink:
             return
         with self._lock:
             if self._tpdo1 is not None:                      # TPDO2 completes the pair of this SYNC
-                self._fresh = Feedback(self._tpdo1, value, time.monotonic())
+                self._fresh = Feedback(self._tpdo1, value, self._time())
                 self._tpdo1 = None
 
     def _on_emcy(self, can_id, data, timestamp):
@@ -259,4 +286,4 @@ class CanOpenLink:
             if self.drive_nmt_state == NMT_OPERATIONAL:
                 self._events.append(("bootup",))
         self.drive_nmt_state = state
-        self.drive_heartbeat_at = time.monotonic()
+        self.drive_heartbeat_at = self._time()

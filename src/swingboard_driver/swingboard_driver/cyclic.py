@@ -97,3 +97,93 @@ class CyclicRunner:
                 missed = int(behind // self.period)
                 self.stats.skipped += missed
                 scheduled += missed * self.period
+
+
+class LockstepRunner:
+    """The simulated bed's cycle in lockstep on simulated time (integer ns), in its own thread.
+
+    ``ready()`` tells whether every participant is on the graph; until it is (at most
+    ``startup_timeout`` wall-clock s) simulated time stays at zero. Then ``first(0)`` publishes the
+    state at t = 0 and each step waits for the answers (:class:`~swingboard_driver.lockstep.StepInputs`,
+    at most ``stall_limit`` s), paces to ``realtime_factor`` and calls ``advance(t_k, t_k+1)``, which
+    runs the drive cycles of the step and publishes the state at t_k+1. ``on_missing(topics, t_k)``
+    is told which participants the step went on without.
+    """
+
+    def __init__(self, first: Callable[[int], None], advance: Callable[[int, int], None], period_ns: int,
+                 inputs, stall_limit: float, realtime_factor: float, ready: Callable[[], bool],
+                 startup_timeout: float, on_missing: Callable[[list, int], None] | None = None,
+                 settle: float = 0.3, name: str = "driver-lockstep", realtime_priority: int = 0,
+                 realtime_cpu: int = -1, start_ns: int | None = None):
+        from .lockstep import Pacer
+
+        self.first, self.advance, self.period_ns = first, advance, period_ns
+        self.inputs, self.stall_limit = inputs, stall_limit
+        self.ready, self.startup_timeout, self.settle = ready, startup_timeout, settle
+        self.on_missing = on_missing
+        self.pacer = Pacer(realtime_factor)
+        self.name = name
+        self.realtime_priority, self.realtime_cpu = realtime_priority, realtime_cpu
+        self.realtime_error: str | None = None
+        self.error: BaseException | None = None
+        self.stats = CycleStats(period_ns * 1e-9)
+        self.stalls = 0                      # steps that went on without a participant
+        self.start_ns = start_ns             # None: wait for the participants, start at t = 0
+        self.sim_ns = start_ns or 0
+        self.stepping = threading.Event()    # set once the first state is published
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+
+    def start(self):
+        self._stop.clear()
+        self._thread = threading.Thread(target=self._run, name=self.name, daemon=True)
+        self._thread.start()
+
+    def stop(self, timeout: float = 2.0):
+        self._stop.set()
+        self.inputs.wake()
+        if self._thread is not None:
+            self._thread.join(timeout)
+            self._thread = None
+
+    @property
+    def running(self) -> bool:
+        return self._thread is not None and self._thread.is_alive()
+
+    def summary(self) -> dict:
+        summary = self.stats.summary()
+        summary.update(realtime_factor=self.pacer.achieved(), realtime_factor_overall=self.pacer.achieved_overall(),
+                       stalls=self.stalls, sim_time=self.sim_ns * 1e-9)
+        return summary
+
+    def _run(self):
+        self.realtime_error = make_current_thread_realtime(self.realtime_priority, self.realtime_cpu)
+        if self.start_ns is None:
+            deadline = time.monotonic() + self.startup_timeout
+            while not self._stop.is_set() and not self.ready() and time.monotonic() < deadline:
+                self._stop.wait(0.05)
+            if self._stop.wait(self.settle):        # discovery settles on the readers' side too
+                return
+        try:
+            t_ns = self.sim_ns
+            self.first(t_ns)
+            self.pacer.record(t_ns)
+            self.stepping.set()
+            while not self._stop.is_set():
+                missing = self.inputs.wait(t_ns, self.stall_limit, self._stop)
+                if self._stop.is_set():
+                    return
+                if missing:
+                    self.stalls += 1
+                    if self.on_missing is not None:
+                        self.on_missing(missing, t_ns)
+                next_ns = t_ns + self.period_ns
+                self.pacer.wait_until(next_ns, self._stop)
+                started = time.monotonic()
+                self.advance(t_ns, next_ns)
+                self.stats.record(0.0, time.monotonic() - started)
+                t_ns = self.sim_ns = next_ns
+                self.pacer.record(t_ns)
+        except BaseException as error:       # the loop must not die silently
+            logger.exception("driver lockstep failed")
+            self.error = error

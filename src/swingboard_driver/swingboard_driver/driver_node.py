@@ -13,6 +13,8 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
@@ -20,6 +22,7 @@ from swingboard_common import names, qos
 from swingboard_common.entry import run_node
 from swingboard_common.safety_auth import SafetyKeyError, StatusAuthenticator, key_from_parameter
 from swingboard_common.parameters import ParameterSpec, declare_parameters, validate_choices
+from swingboard_common.simtime import stamp_ns, to_stamp, uses_sim_time
 from swingboard_msgs.msg import BoardState, SafetyStatus, TherapySetpoint, TorqueCommand
 from swingboard_msgs.srv import InjectFault
 
@@ -29,7 +32,8 @@ from .board import board_kinematics
 from .can_link import LinkError, LinkSettings
 from .cia402 import DriveState
 from .command_gate import CommandGate, GateSettings
-from .cyclic import CyclicRunner
+from .cyclic import CyclicRunner, LockstepRunner
+from .lockstep import StepInputs
 from .master import INHIBIT_SAFETY_NOT_OK, POWERED, DriveMaster, Supervision
 from .realtime import make_current_thread_realtime
 from .units import DriveScaling
@@ -61,6 +65,18 @@ SPECS = [
     ParameterSpec("drive_node_id", 2, "CANopen node id of the drive", 1, 127),
     ParameterSpec("master_node_id", 1, "CANopen node id of this master (its heartbeat)", 1, 127),
     ParameterSpec("cycle_period", 0.001, "s, SYNC period of the cyclic loop", 0.0005, 0.01),
+    ParameterSpec("control_period", 0.004, "s, host control period: in simulation (use_sim_time) one lockstep "
+                  "step of N = control_period / cycle_period drive cycles, one BoardState and /clock per step",
+                  0.0005, 0.05),
+    ParameterSpec("lockstep_stall_limit", 2.0, "s of WALL-CLOCK time, simulation only: a lockstep step waits at "
+                  "most this long for a participant's answer, then goes on without it (its simulated-time "
+                  "watchdogs then trip as on the bed); a simulation setting, not a safety value", 0.05, 60.0),
+    ParameterSpec("lockstep_startup_timeout", 30.0, "s of wall-clock time, simulation only: simulated time stays at "
+                  "0 until every participant is on the graph, at most this long", 0.0, 600.0),
+    ParameterSpec("lockstep_observers", ["recorder"], "simulation only: nodes that, when on the graph, must "
+                  "subscribe the board state before simulated time starts (they record from t = 0)"),
+    ParameterSpec("realtime_factor", 1.0, "simulation only: simulated s per wall-clock s the lockstep paces to "
+                  "(0 = as fast as the host allows)", 0.0, 100.0),
     ParameterSpec("drive_heartbeat_period", 0.05, "s, drive's producer heartbeat (0x1017)", 0.01, 1.0),
     ParameterSpec("master_heartbeat_period", 0.05, "s, this master's heartbeat", 0.01, 1.0),
     ParameterSpec("heartbeat_timeout_factor", 3.0, "a heartbeat is lost after this many periods", 1.5, 10.0),
@@ -74,7 +90,7 @@ SPECS = [
     ParameterSpec("following_window", 0.2, "rad, crank angle tracking window around /swingboard/setpoint", 0.001, 6.3),
     ParameterSpec("following_time", 0.1, "s, time outside the window before the fault", 0.0, 10.0),
     ParameterSpec("stale_hold_cycles", 2, "cycles the last feedback/command is held without TPDOs "
-                  "(the bed: 2; the simulated bed on a shared host holds longer, config/sim_timing.yaml)", 0, 500),
+                  "(the bed: 2)", 0, 500),
     ParameterSpec("stale_fault_cycles", 20, "cycles without TPDOs before the stale-feedback fault", 1, 1000),
     ParameterSpec("enable_timeout", 1.0, "s, bound of the walk to Operation enabled", 0.05, 30.0),
     ParameterSpec("quick_stop_deceleration", 4.0, "rad/s^2 at the crank, quick stop ramp (0x6085)", 0.1, 1000.0),
@@ -96,6 +112,10 @@ SPECS = [
 ]
 SPEC_BY_NAME = {spec.name: spec for spec in SPECS}
 EVENT_PERIOD = 0.05
+# What a lockstep step waits for: the answers of the participants to the last BoardState.
+LOCKSTEP_INPUTS = (names.TORQUE_COMMAND, names.SETPOINT, names.SAFETY_STATUS)
+# /clock: reliable (best-effort readers such as rclpy's TimeSource match it), the newest only.
+CLOCK_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
 
 
 def installed_eds() -> str:
@@ -122,6 +142,13 @@ class DriverNode(LifecycleNode):
         self._linkage = None
         self._cycle_count = 0
         self._bus_sample = (time.monotonic(), 0, 0)
+        self._sim_time = uses_sim_time(self)
+        self._lockstep = False               # set at configure: simulated time and a simulated backend
+        self._inputs = StepInputs(LOCKSTEP_INPUTS)
+        self._latest: dict = {}              # lockstep: topic -> newest message, taken at the step
+        self._taken: dict = {}               # lockstep: topic -> the message last handed to the gate
+        self._activated = False
+        self._clock_publisher = self.create_publisher(Clock, "/clock", CLOCK_QOS)
         self._board_publisher = self.create_publisher(BoardState, names.BOARD_STATE, qos.CONTROL)
         self._joint_publisher = self.create_publisher(JointState, names.JOINT_STATES, qos.CONTROL)
         self._diagnostics_publisher = self.create_publisher(DiagnosticArray, names.DIAGNOSTICS, 10)
@@ -173,7 +200,12 @@ class DriverNode(LifecycleNode):
                                      v["allow_sim_fallback"], v["eds_file"] or installed_eds(),
                                      candump_path(v),
                                      v["initial_crank_angle"], v["realtime_priority"], v["realtime_cpu"])
+            if self._sim_time and v["backend"] == "socketcan" and not v["allow_sim_fallback"]:
+                raise ValueError("use_sim_time is true but the backend is socketcan: the bed runs on wall time")
             self._stack = open_stack(options, settings, scaling, make_plant)
+            if self._sim_time and not self._stack.simulated:
+                raise ValueError("use_sim_time is true but the backend is the real bed (socketcan): "
+                                 "the bed runs on wall time")
             if self._stack.fallback_reason:
                 self.get_logger().error(self._stack.fallback_reason)
                 self._event(f"driver: {self._stack.fallback_reason}")
@@ -184,12 +216,25 @@ class DriverNode(LifecycleNode):
             return TransitionCallbackReturn.FAILURE
         self._gate = CommandGate(GateSettings(v["command_timeout"], v["safety_timeout"], v["setpoint_timeout"]))
         self._master = DriveMaster(self._stack.link, scaling, supervision(v), v["cycle_period"])
+        self._lockstep = self._sim_time and self._stack.simulated
+        self._activated = False
         self._start_cycle()
+        clock = (f"simulated time in lockstep, {self._cycles_per_step()} cycles per step of "
+                 f"{self._step_ns() * 1e-6:g} ms, realtime factor {v['realtime_factor']:g}; time starts at activate"
+                 if self._lockstep else "wall time")
         self.get_logger().info(f"configured: backend {self._stack.backend}"
-                               f"{' (SIMULATED)' if self._stack.simulated else ''}, drive disabled")
+                               f"{' (SIMULATED)' if self._stack.simulated else ''}, {clock}, drive disabled")
         return TransitionCallbackReturn.SUCCESS
 
     def on_activate(self, state) -> TransitionCallbackReturn:
+        if self._lockstep and not self._runner.stepping.is_set():
+            # Simulated time starts now (once every participant is on the graph): the walk to
+            # Operation enabled begins at the first cycle, at t = 0, the same in every run.
+            self._master.request("enable")
+            self._activated = True
+            self.get_logger().info("active: simulated time starts; the drive walks to Operation enabled "
+                                   "at its first cycle")
+            return super().on_activate(state)
         ok, message = self._request("enable")
         if not ok:
             self.get_logger().error(f"activate refused: {message}")
@@ -266,11 +311,92 @@ class DriverNode(LifecycleNode):
             time.sleep(0.005)
         self.get_logger().error("the drive did not leave Operation enabled / Quick stop in time")
 
-    def _start_cycle(self):
-        self._runner = CyclicRunner(self._cycle, self.values["cycle_period"],
-                                    realtime_priority=self.values["realtime_priority"],
-                                    realtime_cpu=self.values["realtime_cpu"])
+    def _start_cycle(self, resume_ns: int | None = None):
+        """Start the cyclic thread; in lockstep ``resume_ns`` continues simulated time there."""
+        v = self.values
+        if self._lockstep:
+            self._runner = LockstepRunner(self._first_step, self._step, self._step_ns(), self._inputs,
+                                          v["lockstep_stall_limit"], v["realtime_factor"], self._participants_ready,
+                                          v["lockstep_startup_timeout"], self._on_missing,
+                                          realtime_priority=v["realtime_priority"], realtime_cpu=v["realtime_cpu"],
+                                          start_ns=resume_ns)
+        else:
+            self._runner = CyclicRunner(self._cycle, v["cycle_period"], realtime_priority=v["realtime_priority"],
+                                        realtime_cpu=v["realtime_cpu"])
         self._runner.start()
+
+    # -- lockstep (simulated time) ------------------------------------------------------------------
+    def _cycle_ns(self) -> int:
+        return round(self.values["cycle_period"] * 1e9)
+
+    def _cycles_per_step(self) -> int:
+        return max(1, round(self.values["control_period"] / self.values["cycle_period"]))
+
+    def _step_ns(self) -> int:
+        return self._cycles_per_step() * self._cycle_ns()
+
+    def _participants_ready(self) -> bool:
+        """Simulated time starts once the driver is activated and every participant is on the graph:
+        each lockstep input has a publisher and the board state its subscribers."""
+        if not self._activated:
+            return False
+        publishers = all(self.count_publishers(topic) > 0 for topic in LOCKSTEP_INPUTS)
+        if not publishers or self._board_publisher.get_subscription_count() < len(LOCKSTEP_INPUTS):
+            return False
+        # Observers (the recorder) on the graph record from t = 0: their subscription must be there.
+        present = set(self.get_node_names())
+        subscribers = {info.node_name for info in self.get_subscriptions_info_by_topic(names.BOARD_STATE)}
+        return all(any(name == node or name.startswith(node + "_") for name in subscribers)   # or its intake node
+                   for node in self.values["lockstep_observers"] if node in present)
+
+    def _on_missing(self, topics: list, step: int):
+        text = (f"driver: lockstep: no {', '.join(topics)} answering t = {step * 1e-9:.3f} s within "
+                f"{self.values['lockstep_stall_limit']:g} s (wall clock): simulated time goes on without it")
+        self._master.events.put(text)
+
+    def _feed_gate(self, now: float):
+        """Hand the newest answers to the gate, received at the step's simulated time ``now``."""
+        for topic, message in list(self._latest.items()):
+            if self._taken.get(topic) is message:
+                continue
+            self._taken[topic] = message
+            stamp = _seconds(message.header.stamp)
+            if topic == names.TORQUE_COMMAND:
+                self._gate.update_command(message.torque, now, stamp, message.torque_off)
+            elif topic == names.SAFETY_STATUS:
+                self._gate.update_safety(message.level, message.stop_category, message.sequence, now, stamp)
+            else:
+                self._gate.update_setpoint(message.crank_angle, now, stamp)
+
+    def _first_step(self, t_ns: int):
+        now = t_ns * 1e-9
+        self._stack.begin_lockstep(now)
+        self._feed_gate(now)
+        output = self._master.cycle(now, self._gate.evaluate(now, now))
+        self._stack.after_cycle(now)
+        self._publish_step(output, t_ns)
+
+    def _step(self, t_ns: int, next_ns: int):
+        """The drive cycles from ``t_ns`` to ``next_ns`` with the answers to ``t_ns`` (zero-order hold
+        of the torque over the step), then the state at ``next_ns``."""
+        self._feed_gate(t_ns * 1e-9)
+        cycle_ns = self._cycle_ns()
+        output = None
+        for cycle in range(1, self._cycles_per_step() + 1):
+            now = (t_ns + cycle * cycle_ns) * 1e-9
+            output = self._master.cycle(now, self._gate.evaluate(now, now))
+            self._stack.after_cycle(now)
+        self._publish_step(output, next_ns)
+
+    def _publish_step(self, output, t_ns: int):
+        clock = Clock()
+        to_stamp(clock.clock, t_ns)
+        try:
+            self._clock_publisher.publish(clock)      # /clock first: the answers are stamped with it
+            self._publish_board_state(output, clock.clock)
+        except Exception:
+            if self.context.ok():
+                raise
 
     def _release(self):
         if self._runner is not None:
@@ -280,6 +406,9 @@ class DriverNode(LifecycleNode):
             self._stack.close()
             self._stack = None
         self._master = None
+        self._latest.clear()
+        self._taken.clear()
+        self._inputs = StepInputs(LOCKSTEP_INPUTS)
 
     # -- the cycle (cyclic thread) ------------------------------------------------------------------
     def _cycle(self, now: float):
@@ -292,8 +421,8 @@ class DriverNode(LifecycleNode):
             # SIGINT/SIGTERM shut the context down under this thread: keep cycling (the drive
             # stays supervised and gets stopped by destroy_node), stop publishing.
 
-    def _publish_board_state(self, output):
-        stamp = self.get_clock().now().to_msg()
+    def _publish_board_state(self, output, stamp=None):
+        stamp = self.get_clock().now().to_msg() if stamp is None else stamp
         msg = BoardState()
         msg.header.stamp = stamp
         msg.header.frame_id = names.FRAME_GROUND
@@ -332,9 +461,21 @@ class DriverNode(LifecycleNode):
             self._joint_publisher.publish(joint)
 
     # -- subscriptions (executor thread): latest values only --------------------------------------
+    # In lockstep the newest message is kept for the step (received = the step's simulated time)
+    # and counted as the participant's answer; on wall time it goes to the gate at once.
+    def _lockstep_input(self, topic: str, msg, usable: bool) -> bool:
+        if not self._lockstep:
+            return False
+        if usable:
+            self._latest[topic] = msg
+        self._inputs.note(topic, stamp_ns(msg.header.stamp))
+        return True
+
     def _on_torque_command(self, msg: TorqueCommand):
-        if self._gate is not None:                # a NaN torque zeroes torque (command_gate)
-            self._gate.update_command(msg.torque, time.monotonic(), _seconds(msg.header.stamp), msg.torque_off)
+        # A NaN torque zeroes torque (command_gate).
+        if self._gate is None or self._lockstep_input(names.TORQUE_COMMAND, msg, True):
+            return
+        self._gate.update_command(msg.torque, time.monotonic(), _seconds(msg.header.stamp), msg.torque_off)
 
     def _on_safety_status(self, msg: SafetyStatus):
         if not self._safety_auth.accept_safety(msg):      # forged or replayed: not from our monitor
@@ -342,18 +483,27 @@ class DriverNode(LifecycleNode):
                 self.get_logger().error("a SafetyStatus that is not authentic was ignored (reported once)")
                 self._event("driver: a SafetyStatus that is not authentic was ignored (reported once)")
             return
-        if self._gate is not None:
-            self._gate.update_safety(msg.level, msg.stop_category, msg.sequence, time.monotonic(),
-                                     _seconds(msg.header.stamp))
+        if self._gate is None or self._lockstep_input(names.SAFETY_STATUS, msg, True):
+            return
+        self._gate.update_safety(msg.level, msg.stop_category, msg.sequence, time.monotonic(),
+                                 _seconds(msg.header.stamp))
 
     def _on_setpoint(self, msg: TherapySetpoint):
-        if self._gate is not None and math.isfinite(msg.crank_angle):
+        usable = math.isfinite(msg.crank_angle)
+        if self._gate is None or self._lockstep_input(names.SETPOINT, msg, usable):
+            return
+        if usable:
             self._gate.update_setpoint(msg.crank_angle, time.monotonic(), _seconds(msg.header.stamp))
 
     # -- services ------------------------------------------------------------------------------
     def _request(self, kind: str, timeout: float = 1.0) -> tuple[bool, str]:
         if self._master is None or not (self._runner and self._runner.running):
             return False, "driver not configured (or its cycle stopped)"
+        if self._lockstep:
+            if not self._runner.stepping.is_set():
+                self._master.request(kind)
+                return True, f"{kind}: applied at the first step of simulated time"
+            timeout += 2 * self.values["lockstep_stall_limit"]   # a step may wait for a stalled participant
         try:
             return self._master.request(kind).result(timeout)
         except TimeoutError:
@@ -369,15 +519,18 @@ class DriverNode(LifecycleNode):
         output = self._master.last_output
         if output is not None and output.drive_state in POWERED:
             return False, "the drive is enabled: halt it first"
+        resume_ns = self._runner.sim_ns + self._step_ns() if self._lockstep else None
         self._runner.stop()
+        if self._lockstep and self._runner.stepping.is_set():
+            self._stack.end_lockstep()               # the SDO bring-up needs the receive threads
         try:
             self._stack.link.configure()
         except LinkError as error:
-            self._start_cycle()
+            self._start_cycle(resume_ns)
             return False, f"init failed: {error}"
         self._master = DriveMaster(self._stack.link, self._master.scaling, self._master.supervision,
                                    self._master.cycle_period)
-        self._start_cycle()
+        self._start_cycle(resume_ns)
         return True, "drive reset and configured (NMT reset, SDO), disabled"
 
     def _on_enable(self, request, response):
@@ -465,7 +618,8 @@ def diagnostics(node: DriverNode) -> list[DiagnosticStatus]:
     stack, master, runner = node._stack, node._master, node._runner
     if stack is None or master is None or runner is None:
         return [status("drive state", DiagnosticStatus.WARN, "not configured", {})]
-    timing = runner.stats.summary()
+    lockstep = isinstance(runner, LockstepRunner)
+    timing = runner.summary() if lockstep else runner.stats.summary()
     period = node.values["cycle_period"]
     now = time.monotonic()
     link = stack.link
@@ -481,6 +635,11 @@ def diagnostics(node: DriverNode) -> list[DiagnosticStatus]:
     state_message = "; ".join(filter(None, [stack.fallback_reason] + (faults.texts() if faults else [
         output.drive_state.name if output else "no cycle yet"])))
     return [
+        status("cycle timing", DiagnosticStatus.OK, f"lockstep on simulated time t = {timing['sim_time']:.3f} s, "
+               f"realtime factor {timing['realtime_factor']:.2f}, {timing['stalls']} steps without a participant, "
+               f"step work p99 {timing['work_p99'] * 1e6:.0f} us",
+               dict(period=period, control_period=node._step_ns() * 1e-9, **{k: f"{v:.6g}" for k, v in timing.items()}))
+        if lockstep else
         status("cycle timing", DiagnosticStatus.OK if timing["on_time_fraction"] > 0.9 else DiagnosticStatus.WARN,
                f"work p99 {timing['work_p99'] * 1e6:.0f} us, {timing['on_time_fraction'] * 100:.1f} % on time",
                dict(period=period, **{k: f"{v:.6g}" for k, v in timing.items()})),
@@ -541,6 +700,10 @@ def check_values(v: dict) -> str | None:
         return "stale_fault_cycles must be > stale_hold_cycles"
     if v["rpdo_deadline"] <= 2 * v["cycle_period"]:
         return f"rpdo_deadline ({v['rpdo_deadline']} s) must exceed two cycle periods"
+    cycles = v["control_period"] / v["cycle_period"]
+    if cycles < 1.0 - 1e-9 or abs(cycles - round(cycles)) > 1e-6:
+        return (f"control_period ({v['control_period']} s) must be a whole multiple of cycle_period "
+                f"({v['cycle_period']} s)")
     return None
 
 

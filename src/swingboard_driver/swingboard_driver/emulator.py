@@ -17,6 +17,12 @@ Deadlines run on the emulator's own clock: if the emulator's supervision thread 
 scheduled (the whole process stalled), that time does not count, and while frames wait in its
 receive queue unprocessed nothing is judged, because the emulated drive stalls with the process
 it lives in; a master that stalls alone still trips them.
+
+Lockstep (the simulated bed on simulated time): :meth:`EmulatedDrive.begin_lockstep` stops the
+drive's own threads; from then on the master's cycle steps it (:meth:`EmulatedDrive.step`, after
+the master has sent RPDO1 and SYNC): it takes the frames waiting on its bus, answers the SYNC with
+its TPDOs and runs its heartbeat and deadlines, all on the simulated time of that cycle. The frames
+of cycle k are exchanged in cycle k; nothing depends on the host's scheduler.
 """
 from __future__ import annotations
 
@@ -31,6 +37,7 @@ import canopen
 from . import pdo
 from .cia402 import statusword_for
 from .drive_model import DriveModel, DriveModelConfig
+from .sync_bus import drain, pause_notifier, resume_notifier
 from .faults import EMCY_HEARTBEAT, EMCY_PDO_LENGTH, EMCY_RPDO_TIMEOUT, EMCY_SYNC_LOST
 from .realtime import make_current_thread_realtime
 from .units import DriveScaling
@@ -98,6 +105,7 @@ class EmulatedDrive:
         self._delayed: list[tuple[float, int, bytes]] = []
         self._running = False
         self._thread: threading.Thread | None = None
+        self._lockstep_now: float | None = None    # simulated time of the present step, in lockstep
         # Fault injection (tests): COB-IDs to drop on reception / transmission, delays, heartbeat.
         self.drop_rx: set[int] = set()
         self.drop_tx: set[int] = set()
@@ -119,6 +127,53 @@ class EmulatedDrive:
         if self._thread is not None:
             self._thread.join(timeout=2.0)
         self.network.disconnect()
+
+    # -- lockstep -----------------------------------------------------------------------------
+    def _time(self) -> float:
+        return time.monotonic() if self._lockstep_now is None else self._lockstep_now
+
+    def begin_lockstep(self, now: float):
+        """Stop the drive's own threads; from now on :meth:`step` advances it, on simulated time."""
+        self._running = False
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
+            self._thread = None
+        pause_notifier(self.network)
+        with self._lock:
+            for key in list(self._last):
+                self._last[key] = now                 # deadlines restart on the simulated clock
+            if self._last_step is not None:
+                self._last_step = now
+            self._delayed = [(now, can_id, data) for _, can_id, data in self._delayed]
+            self._lockstep_now = now
+
+    def end_lockstep(self):
+        """Back to the drive's own threads on the monotonic clock (e.g. for an SDO bring-up)."""
+        with self._lock:
+            self._lockstep_now = None
+            now = time.monotonic()
+            for key in list(self._last):
+                self._last[key] = now
+            if self._last_step is not None:
+                self._last_step = now
+        resume_notifier(self.network)
+        self._running = True
+        self._thread = threading.Thread(target=self._supervise, name="emulated-drive", daemon=True)
+        self._thread.start()
+
+    def step(self, now: float):
+        """One lockstep cycle at simulated time ``now``: take the frames on the bus, then heartbeat,
+        delayed frames and deadlines."""
+        with self._lock:
+            self._lockstep_now = now
+            drain(self.network)
+            try:
+                self._send_due(now)
+                if self.nmt_state == NMT_OPERATIONAL:
+                    self._check_deadlines(now)
+                    self._free_run(now)
+            except can.CanError as error:
+                logger.warning("emulated drive: send failed: %s", error)
 
     # -- fault injection ----------------------------------------------------------------------
     def inject_emcy(self, error_code: int, persistent: bool = False):
@@ -224,7 +279,7 @@ class EmulatedDrive:
         if pdo.SYNC_COB_ID in self.drop_rx or self.nmt_state != NMT_OPERATIONAL:
             return
         with self._lock:
-            now = time.monotonic()
+            now = self._time()
             self._last["sync"] = now
             self._last_step = now
             self._sync_count += 1
@@ -254,7 +309,7 @@ class EmulatedDrive:
                 self.model.raise_fault(EMCY_PDO_LENGTH)
                 self._send_emcy(EMCY_PDO_LENGTH)
                 return
-            self._last["rpdo"] = time.monotonic()
+            self._last["rpdo"] = self._time()
             self.model.write_rpdo(controlword, torque)
             self.model.clear_fault_cause(EMCY_RPDO_TIMEOUT)
 
@@ -262,7 +317,7 @@ class EmulatedDrive:
         if can_id in self.drop_rx:
             return
         with self._lock:
-            self._last["master_heartbeat"] = time.monotonic()
+            self._last["master_heartbeat"] = self._time()
             self.model.clear_fault_cause(EMCY_HEARTBEAT)
 
     # -- supervision thread ---------------------------------------------------------------------
@@ -337,7 +392,7 @@ class EmulatedDrive:
             return
         delay = self.delay_tx.get(can_id)
         if delay:
-            self._delayed.append((time.monotonic() + delay, can_id, data))
+            self._delayed.append((self._time() + delay, can_id, data))
             return
         self._transmit(can_id, data)
 

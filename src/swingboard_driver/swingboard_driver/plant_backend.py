@@ -44,7 +44,7 @@ class PlantLink:
     def exchange(self, controlword: int, target_torque: int, now: float):
         self.model.write_rpdo(controlword, target_torque)
         tpdo1, tpdo2 = self.model.sync(self.cycle_period)
-        self._fresh = Feedback(tpdo1, tpdo2, time.monotonic())
+        self._fresh = Feedback(tpdo1, tpdo2, now)
 
     def take_feedback(self) -> Feedback | None:
         fresh, self._fresh = self._fresh, None

@@ -6,10 +6,19 @@ controller offline. ``/rosout`` and ``/parameter_events`` are not replayed unles
 ``--topics`` (every node publishes its own). Publishers offer the QoS the original publishers
 offered (reliability, durability).
 
+The bag's clock: a bag of the simulated bed holds ``/clock`` (the driver's simulated time), which
+is replayed like any topic, so nodes run with ``use_sim_time:=true`` on the recorded time and
+their freshness checks accept the recorded stamps. A bag without ``/clock`` gets one from the
+recorded receive times with ``--clock`` (as ``ros2 bag play --clock``). ``--lockstep
+TRIGGER:ANSWER`` replays in lockstep with a node under test: before each message on TRIGGER
+(e.g. the board state) the replay waits, at most ``--stall-limit`` s, until the node answered the
+previous one with a message on ANSWER stamped at least as late (e.g. its torque command).
+
 Usage::
 
     swingboard-replay BAG [--rate 1.0] [--start-offset S] [--topics T ...] [--exclude T ...]
-                          [--loop] [--wait S] [--ros-args ...]
+                          [--loop] [--wait S] [--clock] [--lockstep TRIGGER:ANSWER]
+                          [--stall-limit S] [--ros-args ...]
 """
 from __future__ import annotations
 
@@ -22,6 +31,7 @@ from typing import Iterable, Iterator
 from .bag_reader import Bag, BagReadError, RawMessage, bag_topics
 
 NOT_REPLAYED_BY_DEFAULT = ("/rosout", "/parameter_events")
+CLOCK = "/clock"
 
 
 def selected(topic: str, topics: list[str] | None, exclude: list[str]) -> bool:
@@ -60,33 +70,107 @@ def _qos(profiles: list[dict]):
                       durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
 
 
+class Lockstep:
+    """Waits, before each TRIGGER message, for the node's ANSWER to the previous one."""
+
+    def __init__(self, node, trigger: str, trigger_type, answer: str, answer_type, stall_limit: float):
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+        self.trigger, self.trigger_type, self.stall_limit = trigger, trigger_type, stall_limit
+        self.stalls = 0
+        self._newest = -1
+        self._pending: int | None = None    # stamp (ns) of the last trigger published
+        node.create_subscription(answer_type, answer, self._on_answer,
+                                 QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
+
+    def _on_answer(self, message) -> None:
+        self._newest = max(self._newest, _stamp_ns(message))
+
+    def before(self, message: RawMessage, spin) -> None:
+        """Called before publishing ``message``: if it is a trigger, wait for the previous answer."""
+        if message.topic != self.trigger:
+            return
+        if self._pending is not None:
+            deadline = time.monotonic() + self.stall_limit
+            while self._newest < self._pending and time.monotonic() < deadline:
+                spin(0.002)
+            self.stalls += self._newest < self._pending
+        from rclpy.serialization import deserialize_message
+
+        self._pending = _stamp_ns(deserialize_message(message.data, self.trigger_type))
+
+
+def _stamp_ns(message) -> int:
+    return message.header.stamp.sec * 1_000_000_000 + message.header.stamp.nanosec
+
+
 def replay(node, bag: Bag, rate: float, start_offset: float, topics, exclude, loop: bool,
-           wait: float) -> dict:
-    """Publish the bag on ``node``; returns counts and the worst lateness (s)."""
+           wait: float, clock: bool = False, lockstep: tuple[str, str] | None = None,
+           stall_limit: float = 2.0, executor=None) -> dict:
+    """Publish the bag on ``node``; returns counts, the worst lateness (s) and lockstep stalls.
+
+    ``clock``: publish ``/clock`` from the receive times when the bag holds none. ``lockstep``:
+    ``(trigger, answer)`` topics (see the module docstring); ``executor`` spins ``node`` to take
+    the answers (one is made when None).
+    """
     from .recorder_node import message_class
 
+    recorded = bag_topics(bag)
     publishers = {}
-    for topic, info in sorted(bag_topics(bag).items()):
+    for topic, info in sorted(recorded.items()):
         if selected(topic, topics, exclude):
             publishers[topic] = node.create_publisher(message_class(info["type"]), topic,
                                                       _qos(info["offered_qos_profiles"]))
     if not publishers:
         raise BagReadError("no recorded topic matches the topic selection")
+    clock_publisher = None
+    if clock and CLOCK not in recorded:
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+        from rosgraph_msgs.msg import Clock
+
+        clock_publisher = node.create_publisher(Clock, CLOCK, QoSProfile(depth=1,
+                                                                         reliability=ReliabilityPolicy.RELIABLE))
+    step, spin = None, time.sleep
+    if lockstep is not None:
+        trigger, answer = lockstep
+        if trigger not in publishers:
+            raise BagReadError(f"--lockstep: {trigger} is not replayed")
+        if answer not in recorded:
+            raise BagReadError(f"--lockstep: the bag does not hold {answer}, so its type is unknown")
+        step = Lockstep(node, trigger, message_class(recorded[trigger]["type"]), answer,
+                        message_class(recorded[answer]["type"]), stall_limit)
+        if executor is None:
+            from rclpy.executors import SingleThreadedExecutor
+
+            executor = SingleThreadedExecutor(context=node.context)
+            executor.add_node(node)
+        spin = lambda seconds: executor.spin_once(timeout_sec=seconds)  # noqa: E731
     time.sleep(wait)   # discovery: let subscribers match before the first message
     published, worst_late = 0, 0.0
     while True:
         start = time.monotonic()
         for delay, message in schedule(bag.messages(publishers), rate, start_offset):
+            if step is not None:
+                waited = time.monotonic()
+                step.before(message, spin)
+                start += time.monotonic() - waited          # waiting for the node is not lateness
             late = time.monotonic() - start - delay
             if late < 0:
                 time.sleep(-late)
             else:
                 worst_late = max(worst_late, late)
+            if clock_publisher is not None:
+                from rosgraph_msgs.msg import Clock
+
+                tick = Clock()
+                tick.clock.sec, tick.clock.nanosec = divmod(message.log_time, 1_000_000_000)
+                clock_publisher.publish(tick)
             publishers[message.topic].publish(message.data)
             published += 1
         if not loop:
             break
-    return {"published": published, "topics": len(publishers), "worst_late": worst_late}
+    return {"published": published, "topics": len(publishers), "worst_late": worst_late,
+            "stalls": step.stalls if step is not None else 0}
 
 
 def main(argv=None) -> int:
@@ -102,7 +186,21 @@ def main(argv=None) -> int:
     parser.add_argument("--exclude", nargs="+", default=[], help="topics (glob patterns) not to replay")
     parser.add_argument("--loop", action="store_true", help="start over at the end, until Ctrl-C")
     parser.add_argument("--wait", type=float, default=1.0, help="s to wait for subscribers to match")
+    parser.add_argument("--clock", action="store_true",
+                        help="publish /clock from the receive times if the bag holds none (a bag of the "
+                             "simulated bed holds the driver's /clock, replayed as recorded)")
+    parser.add_argument("--lockstep", metavar="TRIGGER:ANSWER",
+                        help="before each TRIGGER message wait for the node's ANSWER to the previous one, e.g. "
+                             "/swingboard/board_state:/swingboard/torque_command")
+    parser.add_argument("--stall-limit", type=float, default=2.0, help="s a lockstep wait lasts at most")
     args = parser.parse_args(remove_ros_args(argv)[1:])
+    lockstep = None
+    if args.lockstep:
+        trigger, sep, answer = args.lockstep.partition(":")
+        if not sep or not trigger or not answer:
+            print("swingboard-replay: error: --lockstep wants TRIGGER:ANSWER", file=sys.stderr)
+            return 2
+        lockstep = (trigger, answer)
     if not args.rate > 0 or args.start_offset < 0 or args.wait < 0:
         print("swingboard-replay: error: --rate must be > 0, --start-offset and --wait >= 0", file=sys.stderr)
         return 2
@@ -116,7 +214,7 @@ def main(argv=None) -> int:
     code = 0
     try:
         result = replay(node, bag, args.rate, args.start_offset, args.topics, args.exclude,
-                        args.loop, args.wait)
+                        args.loop, args.wait, args.clock, lockstep, args.stall_limit)
         print(f"swingboard-replay: published {result['published']} messages on {result['topics']} "
               f"topics; worst lateness {1000 * result['worst_late']:.1f} ms")
     except BagReadError as error:

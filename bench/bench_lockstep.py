@@ -1,0 +1,149 @@
+"""Simulated bed in lockstep: real-time factor achieved and the bed's CPU per simulated second.
+
+For each backend (plant, sim_can) and each load (quiet; two busy processes beside it,
+``python3 -c "while True: pass"``, started and ended here by PID) it runs one short head session
+with the bring-up's own pieces (``swingboard_bringup.bringup.Session``: every node its own process,
+``use_sim_time`` on the driver's /clock, the session starting by itself at simulated t = 0.5 s) on
+a ROS domain of its own (230-232), and prints over the session (start to end):
+
+  * the real-time factor achieved: simulated s / wall-clock s (the driver paces to
+    ``--realtime-factor``; 0 = as fast as the host allows, the default here),
+  * CPU seconds of the bed's processes (user + sys, /proc/<pid>/stat) per simulated second, in all
+    and per node,
+  * the load average (1 min) at the start and the end of the window.
+
+Usage: .venv/bin/python bench/bench_lockstep.py [--backends plant sim_can] [--loads quiet busy]
+       [--realtime-factor 0] [--set NODE:NAME:=VALUE ...]
+A benchmark only: nothing here is a test; the figures depend on the host's load.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import pathlib
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+ENV_MARKER = "SWINGBOARD_BENCH_LOCKSTEP_ENV"
+DOMAIN_IDS = range(230, 233)
+SESSION = ["trajectory_generator:flexion_deg:=8.0", "trajectory_generator:extension_deg:=8.0",
+           "trajectory_generator:board_speed_deg_s:=8.0", "trajectory_generator:hold_flexion:=0.3",
+           "trajectory_generator:hold_extension:=0.3"]
+BUSY = "while True: pass"
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--backends", nargs="+", default=["plant", "sim_can"], choices=["plant", "sim_can"])
+    parser.add_argument("--loads", nargs="+", default=["quiet", "busy"], choices=["quiet", "busy"])
+    parser.add_argument("--realtime-factor", type=float, default=0.0,
+                        help="what the driver paces to (default 0: as fast as the host allows)")
+    parser.add_argument("--cycles", type=int, default=1, help="therapy cycles per session (default 1)")
+    parser.add_argument("--set", action="append", default=[], metavar="NODE:NAME:=VALUE")
+    return parser
+
+
+def _reexec_under_env_sh(argv: list[str]) -> None:
+    command = f'source "{ROOT}/scripts/env.sh" && exec "{sys.executable}" "$@"'
+    env = dict(os.environ, **{ENV_MARKER: "1"})
+    os.execvpe("bash", ["bash", "-c", command, "bench_lockstep", str(pathlib.Path(__file__).resolve()), *argv], env)
+
+
+def cpu_seconds(pid: int) -> float | None:
+    """user + sys CPU time of a process (all its threads), s; None once it is gone."""
+    try:
+        fields = pathlib.Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return None
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def load() -> str:
+    return f"{os.getloadavg()[0]:.2f}"
+
+
+def snapshot(session) -> dict:
+    return {"wall": time.monotonic(), "sim": session.clock_samples[-1][1] if session.clock_samples else 0.0,
+            "load": load(), "cpu": {node.name: cpu_seconds(node.process.pid) for node in session.processes.nodes}}
+
+
+def run_once(args, backend: str, busy: bool, runs_dir: pathlib.Path) -> dict | None:
+    from swingboard_bringup.bringup import BringupError, Session, parse_args
+    from swingboard_bringup.ros_client import ServiceError
+    from swingboard_msgs.msg import SessionStatus
+
+    run_dir = runs_dir / f"{backend}-{'busy' if busy else 'quiet'}"
+    run_dir.mkdir()
+    session_args = parse_args(["--backend", backend, "--cycles", str(args.cycles), "--start-at", "0.5",
+                               "--realtime-factor", str(args.realtime_factor), "--no-report",
+                               *[x for entry in SESSION + args.set for x in ("--set", entry)]])
+    session = Session(session_args, run_dir)
+    signal.signal(signal.SIGINT, lambda *_: setattr(session, "interrupted", True))
+    burners = [subprocess.Popen([sys.executable, "-c", BUSY]) for _ in range(2 if busy else 0)]
+    start = end = None
+    outcome = "not started"
+    try:
+        session.bring_up(ROOT / "config")
+        left_idle = False
+        while not session.interrupted:
+            session._check_alive()
+            session.client.spin_for(0.05)
+            status = session.latest.get("session")
+            if status is None:
+                continue
+            if status.state != SessionStatus.STATE_IDLE and start is None:
+                start, left_idle = snapshot(session), True
+            if status.state == SessionStatus.STATE_FAULTED:
+                outcome = "faulted"
+                break
+            if left_idle and status.state == SessionStatus.STATE_IDLE:
+                end, outcome = snapshot(session), "completed"
+                break
+    except (BringupError, ServiceError) as error:
+        outcome = f"failed: {error}"
+    finally:
+        session.close()
+        for burner in burners:               # only the processes started here, by PID
+            burner.send_signal(signal.SIGTERM)
+            burner.wait(timeout=5)
+    if start is None or end is None:
+        print(f"  {backend:8s} {'busy' if busy else 'quiet':5s}: {outcome}")
+        return None
+    sim, wall = end["sim"] - start["sim"], end["wall"] - start["wall"]
+    cpu = {name: end["cpu"][name] - start["cpu"][name] for name in start["cpu"]
+           if start["cpu"][name] is not None and end["cpu"][name] is not None}
+    total = sum(cpu.values())
+    print(f"  {backend:8s} {'busy' if busy else 'quiet':5s}: {outcome}; realtime factor {sim / wall:.2f} "
+          f"({sim:.2f} simulated s in {wall:.2f} s); bed CPU {total / sim:.2f} s per simulated s "
+          f"({total / wall * 100:.0f} % of one core); load average {start['load']} -> {end['load']}")
+    print("           per node, CPU s per simulated s: "
+          + ", ".join(f"{name} {value / sim:.3f}" for name, value in cpu.items()))
+    return {"rtf": sim / wall, "cpu_per_sim_s": total / sim}
+
+
+def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if not os.environ.get(ENV_MARKER):
+        _reexec_under_env_sh(argv)
+    args = _parser().parse_args(argv)
+    from swingboard_common.domains import reserve_domain_id
+
+    with reserve_domain_id(DOMAIN_IDS) as domain_id:
+        os.environ["ROS_DOMAIN_ID"] = str(domain_id)
+        runs_dir = pathlib.Path(tempfile.mkdtemp(prefix="bench_lockstep-"))
+        print(f"bench_lockstep: ROS_DOMAIN_ID={domain_id}, {os.cpu_count()} CPUs, load average {load()}, "
+              f"realtime factor asked {args.realtime_factor:g} (0 = as fast as possible), "
+              f"{args.cycles} cycle(s) of {', '.join(SESSION + args.set)}")
+        results = [run_once(args, backend, load_name == "busy", runs_dir)
+                   for backend in args.backends for load_name in args.loads]
+        shutil.rmtree(runs_dir, ignore_errors=True)
+    return 0 if all(results) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
