@@ -230,7 +230,8 @@ class SafetyMonitorNode(Node):
                 (self._on_setpoint if order == 0 else self._on_torque_command)(message)
             message = boards.popleft()
             self._instant_ns = max(self._instant_ns, board_ns)
-            self._guarded("board state", lambda now: self.monitor.board_state(board_sample(message, self._stamp_now()), now),
+            self._guarded("board state",
+                          lambda now: self.monitor.board_state(board_sample(message, self._stamp_now()), now),
                           always_publish=True)
             self._previous_board_ns = board_ns
 
