@@ -1,6 +1,6 @@
 """The therapist panel in a real browser (Debian's chromium + chromedriver, selenium, headless)
 against the running simulated bed: start a session, see the angle move, a speed accepted, a range
-refused with the node's reason, the e-stop's STOP. Screenshots go to build/screenshots/panel/
+refused with the node's reason, the e-stop's STOP, and the bed lost. Screenshots go to build/screenshots/panel/
 (or $SWINGBOARD_SCREENSHOTS) for people to look at."""
 from __future__ import annotations
 
@@ -84,7 +84,7 @@ def _angle(driver) -> float | None:
 def test_panel_runs_a_session_accepts_a_speed_refuses_a_range_and_stops(bed, processes, browser, screenshots):
     from selenium.webdriver.common.by import By
 
-    bed()
+    session = bed()
     port = _free_port()
     panel = processes.start([str(pathlib.Path(sys.prefix) / "bin" / "swingboard"), "panel", "--port", str(port)],
                             name="panel")
@@ -133,4 +133,15 @@ def test_panel_runs_a_session_accepts_a_speed_refuses_a_range_and_stops(bed, pro
     causes = text("safety-causes")
     assert "emergency" in causes.lower() or "e-stop" in causes.lower(), causes
     driver.save_screenshot(str(screenshots / "4-estop.png"))
+
+    # The bed goes away (its safety monitor, the heartbeat, ends): the page says so at once and
+    # offers no control but the e-stop.
+    from swingboard_common import names
+
+    session.processes.stop(session.processes.get(names.SAFETY_MONITOR))
+    _wait(lambda: text("connection").startswith("BED NOT CONNECTED"), 5.0, "the panel to say the bed is lost")
+    assert "no safety status" in text("connection")
+    assert not driver.find_element(By.ID, "btn-start").is_enabled()
+    assert driver.find_element(By.ID, "estop").is_enabled()
+    driver.save_screenshot(str(screenshots / "5-bed-lost.png"))
     assert panel.poll() is None, "the panel server died"
