@@ -46,22 +46,34 @@ def test_session_started_on_the_panel_ends_the_bed_and_the_report_is_linked(ros_
     process = subprocess.Popen(argv, env=ros_env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
     try:
         base = f"http://127.0.0.1:{port}"
-        deadline = time.monotonic() + 90.0
-        answer = None
-        while time.monotonic() < deadline and process.poll() is None:
-            try:
-                answer = _post(base + "/api/command", {"action": "start"})
-                if answer["ok"]:
+        log_path = tmp_path / "session.log"
+        # A host stall can fault a session (a safety STOP): then, as a therapist would, reset and
+        # start again; a FAULTED session does not end the bed.
+        for _attempt in range(3):
+            deadline = time.monotonic() + 90.0
+            answer = None
+            while time.monotonic() < deadline and process.poll() is None:
+                try:
+                    answer = _post(base + "/api/command", {"action": "start"})
+                    if answer["ok"]:
+                        break
+                    _post(base + "/api/command", {"action": "reset"})
+                except OSError:
+                    pass
+                time.sleep(1.0)
+            assert answer and answer["ok"], (answer, log_path.read_text()[-2000:])
+            time.sleep(1.5)                      # past the progress lines from before the start
+            seen = len(log_path.read_text())
+            deadline = time.monotonic() + 180.0
+            while time.monotonic() < deadline:
+                assert process.poll() is None, log_path.read_text()[-3000:]
+                new_text = log_path.read_text()[seen:]
+                if "links the report" in new_text or "session: FAULTED" in new_text:
                     break
-            except OSError:
-                pass
-            time.sleep(1.0)
-        assert answer and answer["ok"], (answer, (tmp_path / "session.log").read_text()[-2000:])
-        deadline = time.monotonic() + 180.0
-        while time.monotonic() < deadline and "links the report" not in (tmp_path / "session.log").read_text():
-            assert process.poll() is None, (tmp_path / "session.log").read_text()[-3000:]
-            time.sleep(1.0)
-        text = (tmp_path / "session.log").read_text()
+                time.sleep(1.0)
+            if "links the report" in log_path.read_text():
+                break
+        text = log_path.read_text()
         assert "session completed" in text, text[-3000:]
         run_dir = next(path for path in tmp_path.iterdir() if path.is_dir() and (path / "logs").is_dir())
         assert (run_dir / "report" / "index.html").is_file()

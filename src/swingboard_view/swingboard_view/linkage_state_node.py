@@ -64,7 +64,8 @@ class LinkageStatePublisher(Node):
         self._tf_publisher = self.create_publisher(TFMessage, TF_TOPIC, TF_QOS)
         self._description_publisher = self.create_publisher(String, ROBOT_DESCRIPTION_TOPIC, qos.LATCHED)
         self._description_publisher.publish(String(data=urdf(config)))
-        self.create_subscription(JointState, names.JOINT_STATES, self._on_joint_state, qos.STATUS)
+        # 100 deep (qos.CONTROL): a replay at a higher rate or a scheduling stall loses no joint state
+        self.create_subscription(JointState, names.JOINT_STATES, self._on_joint_state, qos.CONTROL)
 
     def _on_set_parameters(self, parameters):
         from rcl_interfaces.msg import SetParametersResult
