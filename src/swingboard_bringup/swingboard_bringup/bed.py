@@ -79,7 +79,7 @@ def parse_overrides(entries, nodes) -> dict[str, list[str]]:
 
 
 def bed_nodes(config_dir, output_directory, session_id: str, *, profile: str | None = None,
-              cycles: int = DEFAULT_CYCLES, backend: str = "plant", params_files=(), overrides=(),
+              cycles: int = DEFAULT_CYCLES, backend: str = "sim_can", params_files=(), overrides=(),
               live_view: bool = False, course_id: str | None = None,
               safety_key_file=None, realtime_factor: float = 1.0, start_at: float = -1.0) -> list[NodeLaunch]:
     """The nodes of the bed in start order, each with its parameter files and assignments.
@@ -138,12 +138,12 @@ def bed_nodes(config_dir, output_directory, session_id: str, *, profile: str | N
         # One clock: the driver's simulated /clock, in lockstep. The recorder and the live view
         # observe on wall time (the recorder's log times are receive times; the bag's clock is the
         # recorded /clock), so the recorder records from the start of simulated time.
-        own[names.DRIVER].append(f"realtime_factor:={float(realtime_factor)}")
+        own[names.DRIVER].insert(0, f"realtime_factor:={float(realtime_factor)}")
         if start_at >= 0.0:
-            own[names.TRAJECTORY_GENERATOR].append(f"start_at:={float(start_at)}")
+            own[names.TRAJECTORY_GENERATOR].insert(0, f"start_at:={float(start_at)}")
         for node in nodes:
             if node not in (names.RECORDER, names.FOXGLOVE_BRIDGE):
-                own.setdefault(node, []).append("use_sim_time:=true")
+                own.setdefault(node, []).insert(0, "use_sim_time:=true")
     return [NodeLaunch(node, PACKAGES[node], tuple([str(config_dir / f"{node}.yaml"), *params_files]),
                        tuple(own.get(node, []) + user.get(node, []))) for node in nodes]
 
@@ -152,7 +152,7 @@ def bed_nodes(config_dir, output_directory, session_id: str, *, profile: str | N
 LAUNCH_ARGUMENTS = {
     "profile": ("", "exercise profile head|arm ('' = the params file's, head)"),
     "cycles": (str(DEFAULT_CYCLES), "therapy cycles"),
-    "backend": ("plant", "driver backend plant|sim_can|socketcan"),
+    "backend": ("sim_can", "driver backend sim_can|plant|socketcan"),
     "params_file": ("", "extra params files for every node, ';'-separated (e.g. a therapist preset)"),
     "set": ("", "parameter overrides NODE:NAME:=VALUE, ';'-separated"),
     "config_dir": ("", "directory of the nodes' params YAMLs ('' = $SWINGBOARD_ROOT/config or ./config)"),
