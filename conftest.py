@@ -11,6 +11,7 @@ Isolation rules, enforced here so no test has to remember them:
 from __future__ import annotations
 
 import contextlib
+import itertools
 import os
 import pathlib
 import signal
@@ -34,6 +35,17 @@ os.environ.setdefault("SWINGBOARD_ROOT", str(REPO_ROOT))
 
 # Domain ids tests may take; the run.sh default (42) is outside this range.
 _DOMAIN_RANGE = range(100, 230)
+# Each reservation starts looking one domain further than the last: a test never gets the domain
+# the test before it has just released, whose bed's participants can still answer discovery for a
+# moment after their processes were ended (a session then refuses the domain as another bed's).
+_DOMAIN_TURNS = itertools.count()
+
+
+def _reserve_test_domain():
+    """``reserve_domain_id`` over the tests' range, starting past the previous reservation."""
+    from swingboard_common.domains import reserve_domain_id
+
+    return reserve_domain_id(_DOMAIN_RANGE, start=os.getpid() + next(_DOMAIN_TURNS))
 
 
 def pytest_configure(config):
@@ -114,10 +126,16 @@ def check_bags_after_test(request):
 @pytest.fixture
 def ros_domain_id():
     """A ROS domain id reserved for this test only."""
-    from swingboard_common.domains import reserve_domain_id
-
-    with reserve_domain_id(_DOMAIN_RANGE, start=os.getpid()) as domain_id:
+    with _reserve_test_domain() as domain_id:
         yield domain_id
+
+
+@pytest.fixture
+def unheld_domain_id():
+    """A ROS domain id no swingboard process holds, released at once: for a test that starts
+    ``swingboard-session``, which holds its own domain (one bed per domain)."""
+    with _reserve_test_domain() as domain_id:
+        return domain_id
 
 
 @pytest.fixture

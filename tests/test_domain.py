@@ -10,20 +10,9 @@ import time
 
 import pytest
 
-from swingboard_common.domains import reserve_domain_id
-
 pytestmark = [pytest.mark.node, pytest.mark.slow]
 
 SESSION = pathlib.Path(sys.executable).with_name("swingboard-session")
-FREE = range(100, 230)   # the tests' domain ids (conftest)
-
-
-def _free_domain() -> int:
-    """A domain id no swingboard process holds right now (released again at once)."""
-    with reserve_domain_id(FREE, start=os.getpid() + 17) as domain_id:
-        return domain_id
-
-
 def _session(tmp_path, *args, env=None):
     return subprocess.run([str(SESSION), "--runs-dir", str(tmp_path / "runs"), "--no-report", "--cycles", "1",
                            "--timeout", "5", *args], capture_output=True, text=True, timeout=120,
@@ -39,8 +28,8 @@ def test_a_second_bed_on_a_held_domain_is_refused_with_the_way_out(tmp_path, ros
     assert not (tmp_path / "runs").exists(), "nothing started"
 
 
-def test_a_bed_already_on_the_graph_is_seen_and_refused(tmp_path, processes):
-    domain = _free_domain()
+def test_a_bed_already_on_the_graph_is_seen_and_refused(tmp_path, processes, unheld_domain_id):
+    domain = unheld_domain_id
     # a bed started otherwise (e.g. ros2 launch), holding no lock: a node of it is on the domain
     processes.start([str(pathlib.Path(sys.executable).with_name("safety_monitor"))],
                     env={"ROS_DOMAIN_ID": str(domain)}, name="other_bed_monitor")
@@ -55,8 +44,8 @@ def test_a_bed_already_on_the_graph_is_seen_and_refused(tmp_path, processes):
     assert not list((tmp_path / "runs").glob("*/metadata.yaml")), "no recorder was started"
 
 
-def test_domain_chooses_where_the_bed_runs_and_holds_it(tmp_path, spin):
-    domain = _free_domain()
+def test_domain_chooses_where_the_bed_runs_and_holds_it(tmp_path, spin, unheld_domain_id):
+    domain = unheld_domain_id
     env = dict(os.environ, ROS_DOMAIN_ID="0")
     first = subprocess.Popen([str(SESSION), "--runs-dir", str(tmp_path / "runs"), "--no-report", "--cycles", "1",
                               "--domain", str(domain)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,

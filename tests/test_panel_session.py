@@ -14,8 +14,6 @@ import urllib.request
 
 import pytest
 
-from swingboard_common.domains import reserve_domain_id
-
 # The short session of tests/conftest.py (FAST_SESSION), about 7 s per cycle.
 FAST_SESSION = ["--set", "trajectory_generator:board_speed_deg_s:=6.0",
                 "--set", "trajectory_generator:flexion_deg:=10.0",
@@ -33,13 +31,6 @@ def _free_port() -> int:
         return probe.getsockname()[1]
 
 
-def _free_domain() -> int:
-    """A test domain no swingboard process holds right now, released at once: swingboard-session
-    holds its own domain (one bed per domain), so the test must not hold it too."""
-    with reserve_domain_id(range(100, 230), start=os.getpid() + 31) as domain_id:
-        return domain_id
-
-
 def _post(url: str, body: dict) -> dict:
     request = urllib.request.Request(url, data=json.dumps(body).encode(), method="POST",
                                      headers={"Content-Type": "application/json"})
@@ -47,11 +38,11 @@ def _post(url: str, body: dict) -> dict:
         return json.loads(response.read())
 
 
-def test_session_started_on_the_panel_ends_the_bed_and_the_report_is_linked(tmp_path):
+def test_session_started_on_the_panel_ends_the_bed_and_the_report_is_linked(tmp_path, unheld_domain_id):
     port = _free_port()
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     argv = [str(pathlib.Path(sys.prefix) / "bin" / "swingboard-session"), "--panel", "--panel-port", str(port),
-            "--runs-dir", str(tmp_path), "--cycles", "1", "--domain", str(_free_domain()), *FAST_SESSION]
+            "--runs-dir", str(tmp_path), "--cycles", "1", "--domain", str(unheld_domain_id), *FAST_SESSION]
     log = open(tmp_path / "session.log", "wb")
     process = subprocess.Popen(argv, env=env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
     try:
