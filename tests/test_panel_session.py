@@ -48,32 +48,29 @@ def test_session_started_on_the_panel_ends_the_bed_and_the_report_is_linked(tmp_
     try:
         base = f"http://127.0.0.1:{port}"
         log_path = tmp_path / "session.log"
-        # A host stall can fault a session (a safety STOP): then, as a therapist would, reset and
-        # start again; a FAULTED session does not end the bed.
-        for _attempt in range(3):
-            deadline = time.monotonic() + 90.0
-            answer = None
-            while time.monotonic() < deadline and process.poll() is None:
-                try:
-                    answer = _post(base + "/api/command", {"action": "start"})
-                    if answer["ok"]:
-                        break
-                    _post(base + "/api/command", {"action": "reset"})
-                except OSError:
-                    pass
-                time.sleep(1.0)
-            assert answer and answer["ok"], (answer, log_path.read_text()[-2000:])
-            time.sleep(1.5)                      # past the progress lines from before the start
-            seen = len(log_path.read_text())
-            deadline = time.monotonic() + 180.0
-            while time.monotonic() < deadline:
-                assert process.poll() is None, log_path.read_text()[-3000:]
-                new_text = log_path.read_text()[seen:]
-                if "links the report" in new_text or "session: FAULTED" in new_text:
+        # The panel answers once the bed is up; the start is accepted when the bed is ready.
+        deadline = time.monotonic() + 90.0
+        answer = None
+        while time.monotonic() < deadline and process.poll() is None:
+            try:
+                answer = _post(base + "/api/command", {"action": "start"})
+                if answer["ok"]:
                     break
-                time.sleep(1.0)
-            if "links the report" in log_path.read_text():
+            except OSError:
+                pass
+            time.sleep(1.0)
+        assert answer and answer["ok"], (answer, log_path.read_text()[-2000:])
+        time.sleep(1.5)                      # past the progress lines from before the start
+        seen = len(log_path.read_text())
+        # Simulated time in lockstep: a busy host slows the session, it never faults it.
+        deadline = time.monotonic() + 180.0
+        while time.monotonic() < deadline:
+            assert process.poll() is None, log_path.read_text()[-3000:]
+            new_text = log_path.read_text()[seen:]
+            assert "session: FAULTED" not in new_text, new_text[-3000:]
+            if "links the report" in new_text:
                 break
+            time.sleep(1.0)
         text = log_path.read_text()
         assert "session completed" in text, text[-3000:]
         run_dir = next(path for path in tmp_path.iterdir() if path.is_dir() and (path / "logs").is_dir())
