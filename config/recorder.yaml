@@ -7,7 +7,8 @@ recorder:
     session_id: ""                    # "" = session-<UTC time>, e.g. session-20260101T120000Z
     compression: "zstd"               # zstd | lz4 | none (per MCAP chunk)
     chunk_size: 1048576               # bytes of messages per chunk
-    chunk_interval: 1.0               # s; a chunk is closed at least this often (what a crash can lose)
+    chunk_interval: 0.04              # s; a chunk is closed at least this often: a SIGKILL loses at most this
+                                      # plus reorder_window (0.05 s), i.e. < 0.1 s (swingboard-bag reindex mends the bag)
     max_file_size: 0                  # bytes; 0 = one file
     max_file_duration: 0.0            # s; 0 = one file
     min_free_space: 1073741824        # bytes; warn at start below this

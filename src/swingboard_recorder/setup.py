@@ -22,6 +22,7 @@ setup(
             'recorder = swingboard_recorder.recorder_node:main',
             'swingboard-replay = swingboard_recorder.replay:main',
             'swingboard-report = swingboard_recorder.report:main',
+            'swingboard-bag = swingboard_recorder.reindex:main',
         ],
     },
 )

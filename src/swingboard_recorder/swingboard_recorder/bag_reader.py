@@ -91,7 +91,17 @@ class Bag:
             self._note(f"{error}; reading the .mcap files found in the directory")
         found = sorted(self.path.glob("*.mcap"), key=_file_index)
         if self.metadata is not None:
-            listed = [self.path / p for p in self.metadata.get("relative_file_paths") or []]
+            listed, outside = [], []
+            root = self.path.resolve()
+            for entry in self.metadata.get("relative_file_paths") or []:
+                candidate = (self.path / str(entry)).resolve()
+                # a path in metadata.yaml never leads out of the bag (absolute, "..", symlinks)
+                if candidate.parent != root or candidate.suffix != ".mcap":
+                    outside.append(str(entry))
+                else:
+                    listed.append(self.path / candidate.name)
+            if outside:
+                self._note(f"{METADATA_FILE} names files outside the bag, not read: {', '.join(outside)}")
             missing = [p.name for p in listed if not p.is_file()]
             if missing:
                 self._note(f"{METADATA_FILE} lists missing files: {', '.join(missing)}")

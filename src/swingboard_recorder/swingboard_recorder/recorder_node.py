@@ -56,8 +56,8 @@ SPECS = {spec.name: spec for spec in (
                   choices=tuple(COMPRESSIONS)),
     ParameterSpec("chunk_size", 1 << 20, "bytes of messages per MCAP chunk", minimum=4096,
                   maximum=1 << 30, read_only=True),
-    ParameterSpec("chunk_interval", 1.0, "s; a chunk is closed at least this often (bounds what a "
-                  "crash can lose)", minimum=0.05, maximum=60.0, read_only=True),
+    ParameterSpec("chunk_interval", 0.04, "s; a chunk is closed at least this often (bounds what a "
+                  "crash can lose)", minimum=0.01, maximum=60.0, read_only=True),
     ParameterSpec("max_file_size", 0, "bytes after which a new .mcap file starts; 0 = no split",
                   minimum=0, maximum=1 << 40, read_only=True),
     ParameterSpec("max_file_duration", 0.0, "s after which a new .mcap file starts; 0 = no split",
