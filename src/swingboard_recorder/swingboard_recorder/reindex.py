@@ -7,7 +7,8 @@ the project's tolerant reader (:class:`~swingboard_recorder.bag_reader.Bag`: eve
 damaged ones skipped), rewrites each file that has no footer with the same schemas, channels,
 metadata records and messages plus a summary, indexes and footer (atomically: a temporary file
 renamed over the old one), and writes a metadata.yaml that counts what the files now hold.
-Files that already end properly are left as they are. No rclpy.
+Files that already end properly and hold no damaged chunk are left as they are; a file with a
+damaged chunk is rewritten without it (the rest kept). No rclpy.
 """
 from __future__ import annotations
 
@@ -65,7 +66,7 @@ def reindex(directory: str | pathlib.Path) -> dict:
                     type_description_hash=(message.channel.metadata or {}).get("topic_type_hash", ""))
             topic.message_count += 1
         infos.append(info)
-        if path in bag.complete_files:
+        if path in bag.complete_files and path not in bag.damaged_files:
             continue
         _rewrite(path, messages, bag.records, infos, topics)
     metadata = bag_metadata(infos, list(topics.values()))

@@ -69,6 +69,8 @@ def trigger_of(fault: dict[str, Any]) -> str:
         return "the safety monitor: a motion or torque limit"
     if code == 900:
         return "the safety monitor: its own internal error"
+    if code == 901:
+        return "the safety monitor: it did not run within its bound (starved or stopped)"
     return "the safety monitor"
 
 

@@ -64,7 +64,7 @@ def test_truncated_bag_reports_what_is_readable(make_session_bag, capsys):
 
 
 @pytest.mark.damaged_bags
-def test_corrupted_chunk_stops_at_the_damage_with_a_clear_problem(make_session_bag):
+def test_corrupted_chunk_is_skipped_with_a_clear_problem(make_session_bag):
     bag = make_session_bag("corrupt", seconds=6.0, chunk_size=16384)
     path = next(bag["directory"].glob("*.mcap"))
     data = bytearray(path.read_bytes())
@@ -74,7 +74,9 @@ def test_corrupted_chunk_stops_at_the_damage_with_a_clear_problem(make_session_b
     read = Bag(bag["directory"])
     messages = list(read.messages())
     assert 0 < len(messages) < sum(len(m) for m in bag["messages"].values())
-    assert any("damaged or cut off" in p for p in read.problems)
+    assert any("damaged" in p for p in read.problems)
+    # what follows the damage is kept (test_damaged_chunks.py checks it message by message)
+    assert max(m.log_time for m in messages) >= bag["start_ns"] + 5.9e9   # the last of 6 s
 
 
 @pytest.mark.damaged_bags
