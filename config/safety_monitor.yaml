@@ -11,6 +11,8 @@ safety_monitor:
     linkage_config: ""
     patient_load_mass: -1.0        # kg; -1 = the linkage design's load
     patient_load_distance: 0.4     # m, used when patient_load_mass >= 0
+    realtime_priority: 45          # SCHED_FIFO priority asked for: above the driver's 40 and the normal control nodes; 0 = do not ask
+    priority_nice: -10             # nice asked for when SCHED_FIFO is refused; the log says what was granted
     # Settable limits.
     board_flexion_limit: 0.4886921905584123    # rad (28 deg)
     board_extension_limit: 0.6632251157578453    # rad (38 deg)
@@ -33,6 +35,7 @@ safety_monitor:
     crank_angle_jump_tolerance: 0.02    # rad
     crank_velocity_jump_tolerance: 2.0    # rad/s
     warn_fraction: 0.9    # 1
+    max_monitor_gap: 0.1    # s; the monitor not running longer than this is fault 901 (Category 0)
     # Hard ceilings (read-only).
     hard_board_flexion_limit: 0.5585053606381855    # rad (32 deg)
     hard_board_extension_limit: 0.7330382858376184    # rad (42 deg)
@@ -55,3 +58,4 @@ safety_monitor:
     hard_crank_angle_jump_tolerance: 0.1    # rad
     hard_crank_velocity_jump_tolerance: 10.0    # rad/s
     hard_warn_fraction: 1.0    # 1
+    hard_max_monitor_gap: 0.2    # s

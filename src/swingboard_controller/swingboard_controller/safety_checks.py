@@ -88,6 +88,8 @@ FAULTS: dict[str, FaultCode] = _faults(
     (600, "session_pause", CATEGORY_2, "session pausing or paused (Category 2 stop, power kept)"),
     # The monitor itself.
     (900, "monitor_internal_error", CATEGORY_0, "the safety monitor failed to evaluate an input"),
+    (901, "monitor_not_run", CATEGORY_0, "the safety monitor itself did not run for longer than its bound "
+     "(its process starved or stopped)"),
 )
 FAULTS_BY_CODE: dict[int, FaultCode] = {fault.code: fault for fault in FAULTS.values()}
 

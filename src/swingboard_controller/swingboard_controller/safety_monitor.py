@@ -82,6 +82,9 @@ LIMIT_DEFINITIONS: tuple[LimitDefinition, ...] = tuple(LimitDefinition(*fields) 
     ("crank_velocity_jump_tolerance", 2.0, 10.0, 0.0, "rad/s",
      "crank velocity change allowed on top of plausible_crank_acceleration * dt"),
     ("warn_fraction", 0.9, 1.0, 0.1, "1", "fraction of a limit above which its check warns"),
+    ("max_monitor_gap", 0.1, 1.0, 0.005, "s",
+     "longest time the monitor itself may go without running (between two evaluations, on its clock: "
+     "simulated time in lockstep); longer is the Category 0 fault monitor_not_run"),
 ))
 LIMITS_BY_NAME = {definition.name: definition for definition in LIMIT_DEFINITIONS}
 
@@ -111,6 +114,7 @@ class SafetyLimits:
     crank_angle_jump_tolerance: float
     crank_velocity_jump_tolerance: float
     warn_fraction: float
+    max_monitor_gap: float = 0.1
 
     @classmethod
     def defaults(cls) -> "SafetyLimits":
@@ -254,7 +258,9 @@ class SafetyMonitor:
         (a scheduling stall of its process). That gap is not counted against the input watchdogs:
         their messages were queued, not missing, and while the monitor is stalled its own
         heartbeat stops, so the driver and the controller withhold torque anyway. A dead input
-        still trips its watchdog one timeout after the monitor runs again.
+        still trips its watchdog one timeout after the monitor runs again. A gap longer than the
+        limit ``max_monitor_gap`` is itself a fault (901 ``monitor_not_run``, Category 0): the bed
+        went unwatched for longer than the monitor's own bound.
     """
 
     def __init__(self, limits: SafetyLimits, linkage, dynamics, hard_limits: dict[str, float] | None = None,
@@ -484,10 +490,19 @@ class SafetyMonitor:
         last = self._last_evaluation
         if last is None or now > last:
             self._last_evaluation = now
-        if last is not None and now - last > self.stall_threshold:
+        gap = now - last if last is not None else 0.0
+        bound = self.limits.max_monitor_gap
+        if gap > bound:
+            self._results["monitor_not_run"] = CheckResult(
+                LEVEL_STOP, f"monitor did not run for {gap:.3f} s (bound {bound:g} s)", gap, bound)
+        elif self._results["monitor_not_run"].level != LEVEL_OK:
+            self._results["monitor_not_run"] = CheckResult(
+                LEVEL_OK, f"monitor running (last gap {gap:.3f} s, bound {bound:g} s)", gap, bound)
+        if gap > self.stall_threshold:
             for watchdog in self._watchdogs.values():
-                watchdog.excuse(last, now - last)
-            self._event(f"monitor did not run for {now - last:.3f} s: not counted against the input watchdogs")
+                watchdog.excuse(last, gap)
+            self._event(f"monitor did not run for {gap:.3f} s: not counted against the input watchdogs"
+                        + (f"; beyond its bound {bound:g} s: 901 monitor_not_run" if gap > bound else ""))
 
     def _plausible(self, name: str, fields: dict[str, float], stamp: float, received: float | None = None) -> bool:
         """Finite fields and stamps in order (and not from the future); False means the sample

@@ -36,6 +36,7 @@ from swingboard_common.intake import TakenByThread, taken_by_thread
 from swingboard_common.parameters import ParameterSpec, declare_parameters, validate_parameters
 from swingboard_common.safety_auth import SafetyKeyError, StatusAuthenticator, key_from_parameter, sign_safety
 from swingboard_common.simtime import stamp_ns, to_stamp, uses_sim_time
+from swingboard_controller.priority import raise_process_priority
 from swingboard_controller.safety_checks import LEVEL_OK, LEVEL_STOP, LEVEL_WARN
 from swingboard_controller.safety_monitor import (LIMIT_DEFINITIONS, LIMITS_BY_NAME, BoardSample, SafetyLimits,
                                                   SafetyMonitor, SetpointSample, TorqueSample,
@@ -57,6 +58,12 @@ BASE_SPECS = (
     ParameterSpec("safety_key_file", "", "path of the bed's safety key (swingboard-session creates it, "
                   "mode 0600): SafetyStatus is signed with it and only SessionStatus authenticated with "
                   "it is taken; empty = authentication off (development only)", read_only=True),
+    ParameterSpec("realtime_priority", 45, "SCHED_FIFO priority (1-99) the monitor process asks for, above the "
+                  "driver's realtime_priority (40), so the "
+                  "control nodes cannot starve it; 0 = do not ask (swingboard_controller.priority)", 0, 99,
+                  read_only=True),
+    ParameterSpec("priority_nice", -10, "nice value asked for when SCHED_FIFO is refused or not asked for; "
+                  "0 = none", -20, 0, read_only=True),
     ParameterSpec("patient_load_distance", 0.40, "m, patient load centre of mass from D along the rocker "
                   "(used when patient_load_mass >= 0)", 0.0, 2.0, read_only=True),
 )
@@ -114,7 +121,7 @@ def torque_sample(message: TorqueCommand, received: float | None = None) -> Torq
 class SafetyMonitorNode(Node):
     """The safety monitor on the graph (see the module docstring)."""
 
-    def __init__(self, context=None, clock=None, **kwargs):
+    def __init__(self, context=None, clock=None, raise_priority=False, **kwargs):
         super().__init__(names.SAFETY_MONITOR, context=context, **kwargs)
         # Every time is the node clock's (simulated time with use_sim_time); tests may inject one.
         self._clock_now = clock or (lambda: self.get_clock().now().nanoseconds * 1e-9)
@@ -168,6 +175,12 @@ class SafetyMonitorNode(Node):
         self._intake_thread = threading.Thread(target=self._take_loop, args=(base["intake_period"],),
                                                name="safety-intake", daemon=True)
         self._intake_thread.start()
+        self.priority = None
+        if raise_priority:   # the monitor's own process only (never a test process hosting the node)
+            self.priority = raise_process_priority(base["realtime_priority"], base["priority_nice"])
+            (self.get_logger().info if self.priority.above_normal else self.get_logger().warning)(
+                self.priority.text)
+            self._events_publisher.publish(String(data=f"{names.SAFETY_MONITOR}: {self.priority.text}"))
 
     def destroy_node(self):
         self._stop_intake.set()
@@ -359,7 +372,9 @@ class SafetyMonitorNode(Node):
                                    level=_DIAGNOSTIC_LEVEL[verdict.level], message=verdict.describe()[:500])
         summary.values = [KeyValue(key="sequence", value=str(self._sequence)),
                           KeyValue(key="latched", value=str(verdict.latched)),
-                          KeyValue(key="armed", value=str(self.monitor.armed))]
+                          KeyValue(key="armed", value=str(self.monitor.armed)),
+                          KeyValue(key="priority", value=self.priority.text if self.priority else "not raised "
+                                   "(node not in its own process)")]
         array.status.append(summary)
         for fault, result, latched in self.monitor.reports():
             level = LEVEL_STOP if latched else result.level
@@ -376,7 +391,7 @@ class SafetyMonitorNode(Node):
 
 
 def main(args=None) -> int:
-    return run_node(SafetyMonitorNode, args=args)
+    return run_node(lambda: SafetyMonitorNode(raise_priority=True), args=args)
 
 
 if __name__ == "__main__":

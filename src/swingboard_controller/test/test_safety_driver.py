@@ -87,7 +87,8 @@ class StandIn:
 def system(processes, ros_nodes, spin):
     monitor = processes.start([str(BIN / "safety_monitor"), "--ros-args", "--params-file",
                                str(REPO / "config" / "safety_monitor.yaml"), "-p", "board_state_timeout:=0.2",
-                               "-p", "setpoint_timeout:=0.5", "-p", "torque_command_timeout:=0.2"],
+                               "-p", "setpoint_timeout:=0.5", "-p", "torque_command_timeout:=0.2",
+                               "-p", "max_monitor_gap:=0.2"],
                               name="safety_monitor")
     driver = processes.start([str(BIN / "driver"), "--ros-args", "--params-file",
                               str(REPO / "src" / "swingboard_driver" / "config" / "driver.yaml"),

@@ -350,11 +350,13 @@ def test_events_record_trips_resets_and_limit_changes(model):
 
 def test_the_monitors_own_stall_is_not_counted_against_the_inputs(model):
     bed = Bed(model, board_state_timeout=0.05, setpoint_timeout=0.05, torque_command_timeout=0.05).armed()
+    assert bed.monitor.limits.max_monitor_gap == 0.1
     bed.monitor.drain_events()
-    # The monitor's process did not run for 0.3 s; then the queued board state is taken first.
-    verdict = bed.board(dt=0.3)
+    # The monitor's process did not run for 0.08 s (within its own bound); then the queued
+    # board state is taken first.
+    verdict = bed.board(dt=0.08)
     assert verdict.level == LEVEL_OK, verdict.describe()
-    assert any("monitor did not run for 0.300 s" in e for e in bed.monitor.drain_events())
+    assert any("monitor did not run for 0.080 s" in e for e in bed.monitor.drain_events())
     # The other queued inputs follow at once: still OK.
     assert bed.cycle().level == LEVEL_OK
     # A dead input still trips one timeout after the monitor runs again.
@@ -365,6 +367,32 @@ def test_the_monitors_own_stall_is_not_counted_against_the_inputs(model):
         assert bed.monitor.evaluate(bed.t).level == LEVEL_OK
     verdict = bed.monitor.evaluate(start + 0.05 + 2 * DT)
     assert verdict.level == LEVEL_STOP and codes(verdict) == {401}
+
+
+def test_a_stall_beyond_the_monitors_own_bound_is_a_latched_category_0_fault(model):
+    """Starved or stopped for 0.3 s (bound 0.1 s): fault 901 at the first evaluation after it,
+    latched; the inputs' watchdogs are still not charged with it; the reset clears it once the
+    monitor runs in time again."""
+    bed = Bed(model, board_state_timeout=0.05, setpoint_timeout=0.05, torque_command_timeout=0.05).armed()
+    bed.monitor.drain_events()
+    verdict = bed.board(dt=0.3)
+    assert verdict.level == LEVEL_STOP and verdict.stop_category == CATEGORY_0 and verdict.latched
+    assert codes(verdict) == {901}
+    fault = verdict.faults[0]
+    assert fault.fault.name == "monitor_not_run" and "0.300 s (bound 0.1 s)" in fault.text
+    assert any("STOP latched: 901 monitor_not_run" in e for e in bed.monitor.drain_events())
+    verdict = bed.cycle()                       # running in time again: cause gone, latch held
+    assert verdict.level == LEVEL_STOP and codes(verdict, present=True) == set()
+    assert bed.monitor.reset("checked", bed.t)[0]
+    assert bed.cycle().level == LEVEL_OK
+
+
+def test_the_monitors_bound_may_be_narrowed_not_widened_in_a_session(model):
+    bed = Bed(model).armed()
+    bed.monitor.session(SESSION_RUNNING, bed.t)
+    assert not bed.monitor.update_limits({"max_monitor_gap": 0.5})[0]
+    assert bed.monitor.update_limits({"max_monitor_gap": 0.02})[0]
+    assert codes(bed.board(dt=0.025)) >= {901}
 
 
 def test_gaps_shorter_than_the_stall_threshold_count_fully(model):

@@ -18,7 +18,7 @@ pytestmark = pytest.mark.node
 
 # Generous watchdogs (the hard ceilings): the test machine stalls; timing is not what these test.
 OVERRIDES = [Parameter("board_state_timeout", value=0.2), Parameter("setpoint_timeout", value=0.5),
-             Parameter("torque_command_timeout", value=0.2)]
+             Parameter("torque_command_timeout", value=0.2), Parameter("max_monitor_gap", value=1.0)]
 
 
 class Feeder:
