@@ -202,7 +202,11 @@ class DriverNode(LifecycleNode):
                                      v["initial_crank_angle"], v["realtime_priority"], v["realtime_cpu"])
             if self._sim_time and v["backend"] == "socketcan" and not v["allow_sim_fallback"]:
                 raise ValueError("use_sim_time is true but the backend is socketcan: the bed runs on wall time")
+            if v["backend"] == "socketcan" and not v["allow_sim_fallback"] and not v["safety_key_file"]:
+                raise ValueError(NO_KEY_ON_THE_BED)
             self._stack = open_stack(options, settings, scaling, make_plant)
+            if not self._stack.simulated and not v["safety_key_file"]:
+                raise ValueError(NO_KEY_ON_THE_BED)
             if self._sim_time and not self._stack.simulated:
                 raise ValueError("use_sim_time is true but the backend is the real bed (socketcan): "
                                  "the bed runs on wall time")
@@ -680,6 +684,11 @@ def check_paths(v: dict) -> str | None:
         if not os.path.isdir(os.path.dirname(target)):
             return f"candump_log {log!r}: directory {os.path.dirname(target)} does not exist"
     return None
+
+
+NO_KEY_ON_THE_BED = ("the real bed (backend socketcan) needs safety_key_file: without the bed's key any process "
+                     "on the ROS domain could send SafetyStatus OK (swingboard-session creates the key; "
+                     "an empty safety_key_file is for the simulated bed only)")
 
 
 def check_values(v: dict) -> str | None:

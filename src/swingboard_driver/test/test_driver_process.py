@@ -23,3 +23,20 @@ def test_driver_executable_runs_and_stops_cleanly(processes, ros_nodes, spin):
     assert proc.wait(timeout=10) == 0, open(proc.log_path).read()
     log = open(proc.log_path).read()
     assert "Traceback" not in log and "error" not in log, log
+
+
+def test_the_real_bed_refuses_to_configure_without_the_safety_key(processes):
+    """An empty safety_key_file switches the heartbeat's authentication off: accepted on the
+    simulated bed (nodes started by hand, tests), refused for the real bed (socketcan), where it
+    would let any process on the domain release torque with a forged SafetyStatus OK."""
+    import time
+
+    proc = processes.start(["driver", "--ros-args", "-p", "autostart:=true", "-p", "backend:=socketcan",
+                            "-p", "allow_sim_fallback:=false", "-p", "realtime_priority:=0"], name="driver-no-key")
+    deadline = time.monotonic() + 30.0
+    log = ""
+    while time.monotonic() < deadline and "configure failed" not in log:
+        time.sleep(0.2)
+        log = open(proc.log_path).read()
+    assert "configure failed" in log and "needs safety_key_file" in log, log
+    assert "cannot open CAN interface" not in log       # refused before the bus is touched
