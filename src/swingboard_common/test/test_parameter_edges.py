@@ -15,13 +15,20 @@ def _node_classes():
     from swingboard_controller.safety_node import SafetyMonitorNode
     from swingboard_controller.trajectory_node import TrajectoryGeneratorNode
     from swingboard_driver.driver_node import DriverNode
+    from swingboard_view.foxglove_node import FoxgloveBridge
+    from swingboard_view.linkage_state_node import LinkageStatePublisher
     return {"driver": DriverNode, "controller": ControllerNode, "safety_monitor": SafetyMonitorNode,
-            "trajectory_generator": TrajectoryGeneratorNode}
+            "trajectory_generator": TrajectoryGeneratorNode, "linkage_state_publisher": LinkageStatePublisher,
+            "foxglove_bridge": FoxgloveBridge}
 
 
-@pytest.mark.parametrize("which", ["driver", "controller", "safety_monitor", "trajectory_generator"])
+@pytest.mark.parametrize("which", ["driver", "controller", "safety_monitor", "trajectory_generator",
+                                   "linkage_state_publisher", "foxglove_bridge"])
 def test_empty_name_and_epsilon_beyond_a_range_are_refused(ros_nodes, which):
-    node = ros_nodes.node(_node_classes()[which])
+    from rclpy.parameter import Parameter as P
+
+    overrides = [P("port", value=0)] if which == "foxglove_bridge" else []   # any free port
+    node = ros_nodes.node(_node_classes()[which], parameter_overrides=overrides)
     result = node.set_parameters([Parameter("", value=1.0)])[0]
     assert not result.successful and "not valid" in result.reason, result
     assert not node.has_parameter("")

@@ -21,7 +21,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from swingboard_common import names
 from swingboard_common.entry import run_node
-from swingboard_common.parameters import ParameterSpec, declare_parameters
+from swingboard_common.parameters import ParameterSpec, declare_parameters, validate_parameters
 
 NODE_NAME = "foxglove_bridge"
 LOOPBACK = ("127.0.0.1", "localhost", "::1")
@@ -124,6 +124,9 @@ class FoxgloveBridge(Node):
     def _on_set_parameters(self, parameters):
         from rcl_interfaces.msg import SetParametersResult
 
+        checked = validate_parameters({spec.name: spec for spec in SPECS}, parameters)
+        if not checked.successful:     # '' and values by epsilon beyond a range, which rclpy lets through
+            return checked
         for parameter in parameters:
             if parameter.name == "max_rate":
                 for throttle in self._throttles.values():

@@ -20,7 +20,7 @@ from tf2_msgs.msg import TFMessage
 
 from swingboard_common import names, qos
 from swingboard_common.entry import run_node
-from swingboard_common.parameters import ParameterSpec, declare_parameters
+from swingboard_common.parameters import ParameterSpec, declare_parameters, validate_parameters
 
 from .description import link_transforms, load_linkage_config, urdf
 
@@ -70,6 +70,9 @@ class LinkageStatePublisher(Node):
     def _on_set_parameters(self, parameters):
         from rcl_interfaces.msg import SetParametersResult
 
+        checked = validate_parameters({spec.name: spec for spec in SPECS}, parameters)
+        if not checked.successful:     # '' and values by epsilon beyond a range, which rclpy lets through
+            return checked
         for parameter in parameters:
             if parameter.name == "publish_rate":
                 self.values["publish_rate"] = parameter.value
