@@ -14,8 +14,9 @@ import time
 
 import pytest
 from mcap.reader import make_reader
-from mcap.stream_reader import StreamReader
-from mcap.records import Message
+from mcap.data_stream import ReadDataStream
+from mcap.records import Chunk, Message
+from mcap.stream_reader import breakup_chunk
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 
@@ -38,11 +39,13 @@ def _indexed(path):
     return messages, chunks
 
 
-def _chunk_messages(data: bytes, chunk_index) -> set[tuple[int, int]]:
-    """``{(log_time, len(data))}`` of the messages of one chunk of the undamaged file (mcap library)."""
-    start = chunk_index.chunk_start_offset
-    records = StreamReader(io.BytesIO(data[start:start + chunk_index.chunk_length]), skip_magic=True).records
-    return {(r.log_time, len(r.data)) for r in records if isinstance(r, Message)}
+def _chunk_messages(data: bytes, chunk_index) -> set[tuple[int, bytes]]:
+    """``{(log_time, data)}`` of the messages of one chunk of the undamaged file (mcap library)."""
+    start = chunk_index.chunk_start_offset + 9          # past the record's opcode and length
+    chunk = Chunk.read(ReadDataStream(io.BytesIO(data[start:chunk_index.chunk_start_offset
+                                                      + chunk_index.chunk_length])))
+    records = breakup_chunk(chunk, validate_crc=True)
+    return {(r.log_time, bytes(r.data)) for r in records if isinstance(r, Message)}
 
 
 def _damaged_bag(make_session_bag, how):
@@ -63,7 +66,7 @@ def _damaged_bag(make_session_bag, how):
         at = middle.chunk_start_offset + 1
         damaged[at:at + 8] = b"\xff\x00\x13\x37\xff\x00\x13\x37"
     path.write_bytes(bytes(damaged))
-    kept = [m for m in messages if (m[1], len(m[2])) not in lost]
+    kept = [m for m in messages if (m[1], bytes(m[2])) not in lost]
     after = [m for m in kept if m[1] > middle.message_end_time]
     assert after, "messages after the damaged chunk"
     return bag, kept, middle, len(messages)
