@@ -1,5 +1,5 @@
 """The master's CANopen link to the drive: bring-up by NMT and SDO, then the cyclic exchange
-(RPDO1 then SYNC out, TPDOs/EMCY/heartbeat in) with no SDO after the bring-up.
+(RPDO1, RPDO2 then SYNC out, TPDOs/EMCY/heartbeat in) with no SDO after the bring-up.
 
 Received frames are decoded in canopen's notifier thread into latest-value slots; the cyclic
 thread takes them once per cycle. A frame of the wrong length is counted as malformed and never
@@ -20,6 +20,7 @@ from canopen.sdo.exceptions import SdoError
 
 from . import pdo
 from .cia402 import MODE_CYCLIC_SYNCHRONOUS_TORQUE
+from .drive_model import FOLLOWING_ERROR_OFF
 from .pdo import NMT_OPERATIONAL
 from .realtime import make_current_thread_realtime
 from .sync_bus import drain, pause_notifier, resume_notifier
@@ -48,6 +49,54 @@ class LinkSettings:
     max_crank_speed_rpm: float = 24.0      # crank rpm (0x6080 = x gear ratio, motor rpm)
     bootup_timeout: float = 2.0            # s
     sdo_timeout: float = 0.3               # s per SDO request
+    mode: int = MODE_CYCLIC_SYNCHRONOUS_TORQUE   # 0x6060: 8 CSP, 9 CSV, 10 CST
+    position_gain: float = 20.0            # 1/s, the drive's position loop (0x60FB:1)
+    velocity_gain: float = 15.0            # N*m/(rad/s) at the crank, the drive's velocity loop (0x60F9:1)
+    velocity_integral_time: float = 0.05   # s, its integral time (0x60F9:2; 0 = no integral)
+    following_error_window: float = 0.0    # rad at the crank, CSP (0x6065; 0 = supervision off)
+    following_error_timeout: float = 0.01  # s (0x6066)
+    # (min, max) rad at the crank (0x607D), None = off, or a callable crank_angle -> (min, max) | None
+    # evaluated at configure on the drive's actual position (limits from the board envelope).
+    position_limits: object = None
+
+
+def interpolation_period(period: float) -> tuple[int, int]:
+    """0x60C2 (value, index) with value x 10^index = ``period`` s (value 1..255)."""
+    for index in (-3, -4, -5, -6, -2, -1, 0):
+        value = period / 10.0 ** index
+        if abs(value - round(value)) < 1e-6 and 1 <= round(value) <= 255:
+            return round(value), index
+    raise ValueError(f"interpolation period {period} s cannot be written to 0x60C2")
+
+
+def drive_objects(settings: LinkSettings, scaling: DriveScaling,
+                  crank_angle: float | None = None) -> list[tuple[int, int, int]]:
+    """The drive-law objects the master configures, as (index, subindex, raw value): limits,
+    loop gains, supervision, the interpolation period and, last, the mode of operation. The CAN
+    link writes them by SDO, the plant link into the drive model directly. ``crank_angle`` (rad,
+    the drive's actual position) is needed when ``settings.position_limits`` is a callable."""
+    s = settings
+    increments = scaling.increments_per_crank_rad
+    limits = s.position_limits(crank_angle) if callable(s.position_limits) else s.position_limits
+    low, high = (0, 0) if limits is None else (round(limits[0] * increments), round(limits[1] * increments))
+    window = round(s.following_error_window * increments) if s.following_error_window > 0 else FOLLOWING_ERROR_OFF
+    value, index = interpolation_period(s.cycle_period)
+    return [
+        (0x6072, 0, s.max_torque_per_mille),
+        (0x6080, 0, round(scaling.crank_rpm_to_motor_rpm(s.max_crank_speed_rpm))),
+        (0x6085, 0, round(scaling.crank_acceleration_to_increments(s.quick_stop_deceleration))),
+        (0x60FB, 1, round(s.position_gain * 1e3)),
+        (0x60F9, 1, round(s.velocity_gain / scaling.gear_ratio ** 2 * 1e6)),
+        (0x60F9, 2, round(s.velocity_integral_time * 1e6)),
+        (0x6065, 0, window),
+        (0x6066, 0, round(s.following_error_timeout * 1e3)),
+        (0x607D, 1, low),
+        (0x607D, 2, high),
+        (0x60FF, 0, 0),
+        (0x60C2, 1, value),
+        (0x60C2, 2, index),
+        (0x6060, 0, s.mode),
+    ]
 
 
 @dataclass
@@ -149,22 +198,21 @@ class CanOpenLink:
         sdo[0x6007].raw = 1                                  # fault when the master's heartbeat is lost
         sdo[0x605A].raw = 2                                  # quick stop: ramp, then switch on disabled
         sdo[0x605C].raw = 0                                  # disable operation: at once (Cat 0)
-        sdo[0x6072].raw = s.max_torque_per_mille
-        sdo[0x6080].raw = round(self.scaling.crank_rpm_to_motor_rpm(s.max_crank_speed_rpm))
-        sdo[0x6085].raw = round(self.scaling.crank_acceleration_to_increments(s.quick_stop_deceleration))
-        sdo[0x6060].raw = MODE_CYCLIC_SYNCHRONOUS_TORQUE
+        crank_angle = self.scaling.crank_angle(sdo[0x6064].raw) if callable(s.position_limits) else None
+        for index, subindex, value in drive_objects(s, self.scaling, crank_angle):
+            (sdo[index][subindex] if subindex else sdo[index]).raw = value
 
     def _configure_pdos(self):
         self.node.rpdo.read()
         self.node.tpdo.read()
-        for maps, layout, number in ((self.node.rpdo, pdo.RPDO1_MAP, 1), (self.node.tpdo, pdo.TPDO1_MAP, 1),
-                                     (self.node.tpdo, pdo.TPDO2_MAP, 2)):
+        for maps, layout, number in ((self.node.rpdo, pdo.RPDO1_MAP, 1), (self.node.rpdo, pdo.RPDO2_MAP, 2),
+                                     (self.node.tpdo, pdo.TPDO1_MAP, 1), (self.node.tpdo, pdo.TPDO2_MAP, 2)):
             pdo_map = maps[number]
             pdo_map.clear()
             for index, subindex, _ in layout:
                 pdo_map.add_variable(index, subindex)
             pdo_map.trans_type = 1                           # synchronous, every SYNC
-            if maps is self.node.rpdo:
+            if maps is self.node.rpdo and number == 1:      # the deadline watches the controlword's PDO
                 pdo_map.event_timer = round(self.settings.rpdo_deadline * 1000)
             pdo_map.enabled = True
             pdo_map.save()
@@ -207,10 +255,16 @@ class CanOpenLink:
         drain(self.network)
 
     # -- cyclic -----------------------------------------------------------------------------
-    def exchange(self, controlword: int, target_torque: int, now: float):
-        """Send RPDO1, then SYNC (and the master's heartbeat when due). Raises can.CanError."""
+    def exchange(self, controlword: int, command: pdo.RxCommand | int, now: float):
+        """Send RPDO1, RPDO2, then SYNC (and the master's heartbeat when due). ``command`` is the
+        cycle's :class:`~swingboard_driver.pdo.RxCommand` (an int: a CST target torque, per mille).
+        Raises can.CanError."""
         s = self.settings
-        self._send(pdo.RPDO1_BASE + s.drive_node_id, pdo.pack_rpdo1(controlword, target_torque))
+        if not isinstance(command, pdo.RxCommand):
+            command = pdo.RxCommand(target_torque=command)
+        self._send(pdo.RPDO1_BASE + s.drive_node_id,
+                   pdo.pack_rpdo1(controlword, command.target_position, command.torque_offset))
+        self._send(pdo.RPDO2_BASE + s.drive_node_id, pdo.pack_rpdo2(command.velocity_offset, command.target_torque))
         self._send(pdo.SYNC_COB_ID, b"")
         if self.heartbeat_enabled and now - self._last_master_heartbeat >= s.master_heartbeat_period:
             self._last_master_heartbeat = now

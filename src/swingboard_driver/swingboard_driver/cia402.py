@@ -3,8 +3,8 @@ step toward a target state, and the drive-side transitions (used by the emulated
 
 Statusword masks are canopen's ``profiles.p402.State402.SW_MASK``. Unlike
 ``BaseNode402.state = ...`` (which blocks for up to ~0.8 s), :class:`PowerStateMachine.step`
-returns one controlword per cycle and never waits. The halt bit (8) is never set: the bed runs
-in cyclic synchronous torque mode, where halting is a quick stop, and setting it during a mode
+returns one controlword per cycle and never waits. The halt bit (8) is never set: in the bed's
+cyclic synchronous modes (CSP, CSV, CST) halting is a quick stop, and setting it during a mode
 change is a known source of unexpected motion.
 """
 from __future__ import annotations
@@ -60,7 +60,15 @@ CW_ENABLE_OPERATION = State402.CW_OPERATION_ENABLED  # 0x0F
 CW_FAULT_RESET = 0x80
 CW_HALT = 0x100
 
-MODE_CYCLIC_SYNCHRONOUS_TORQUE = 10
+# Modes of operation (0x6060 / 0x6061).
+MODE_NONE = 0
+MODE_CYCLIC_SYNCHRONOUS_POSITION = 8      # CSP: the drive closes position and velocity loops
+MODE_CYCLIC_SYNCHRONOUS_VELOCITY = 9      # CSV: the drive closes the velocity loop
+MODE_CYCLIC_SYNCHRONOUS_TORQUE = 10       # CST: the host closes every loop
+CYCLIC_MODES = (MODE_CYCLIC_SYNCHRONOUS_POSITION, MODE_CYCLIC_SYNCHRONOUS_VELOCITY, MODE_CYCLIC_SYNCHRONOUS_TORQUE)
+MODE_NAMES = {MODE_CYCLIC_SYNCHRONOUS_POSITION: "csp", MODE_CYCLIC_SYNCHRONOUS_VELOCITY: "csv",
+              MODE_CYCLIC_SYNCHRONOUS_TORQUE: "cst"}
+MODES_BY_NAME = {name: mode for mode, name in MODE_NAMES.items()}
 
 
 def state_from_statusword(statusword: int) -> DriveState:

@@ -28,17 +28,27 @@ class GateSettings:
 class CommandGate:
     def __init__(self, settings: GateSettings):
         self.settings = settings
-        self._command = None          # (torque, torque_off, received_monotonic, stamp_wall)
+        self._command = None          # (torque, torque_off, received_monotonic, stamp_wall, angle, velocity, serial)
+        self._serial = 0
         self._safety = None           # (level, stop_category, received, stamp, sequence_changed_at)
         self._setpoint = None         # (crank_angle, received, stamp)
         self._last_sequence = None
 
-    def update_command(self, torque: float, received: float, stamp: float, torque_off: bool = False):
-        """Store the latest TorqueCommand. A non-finite torque (NaN, inf) is a command to give no
-        torque: it replaces the previous command (which must not stay fresh) as ``torque_off``."""
+    def update_command(self, torque: float, received: float, stamp: float, torque_off: bool = False,
+                       crank_angle_target: float | None = None, crank_velocity_feedforward: float = 0.0):
+        """Store the latest TorqueCommand: torque (CST: the torque; CSP/CSV: the torque
+        feed-forward), and for CSP the crank position target and its velocity (None / 0 when the
+        command has none). A non-finite torque (NaN, inf) is a command to give no torque: it
+        replaces the previous command (which must not stay fresh) as ``torque_off``."""
         if not math.isfinite(torque):
             torque, torque_off = 0.0, True
-        self._command = (torque, torque_off, received, stamp)
+        if crank_angle_target is not None and not math.isfinite(crank_angle_target):
+            crank_angle_target = None
+        if not math.isfinite(crank_velocity_feedforward):
+            crank_velocity_feedforward = 0.0
+        self._serial += 1
+        self._command = (torque, torque_off, received, stamp, crank_angle_target, crank_velocity_feedforward,
+                         self._serial)
 
     def update_setpoint(self, crank_angle: float, received: float, stamp: float):
         self._setpoint = (crank_angle, received, stamp)
@@ -65,18 +75,21 @@ class CommandGate:
         if stop_category is not None:
             inhibit |= INHIBIT_SAFETY_NOT_OK
         command = self._command
-        torque = 0.0
+        torque, angle, velocity, serial, age = 0.0, None, 0.0, 0, 0.0
         if command is None or not _fresh(command[2], command[3], now, wall_now, s.command_timeout):
             inhibit |= INHIBIT_COMMAND_STALE
         elif command[1]:
             inhibit |= INHIBIT_TORQUE_OFF
         else:
-            torque = command[0]
+            torque, angle, velocity, serial = command[0], command[4], command[5], command[6]
+            age = max(0.0, wall_now - command[3])
         setpoint = self._setpoint
         setpoint_angle = setpoint[0] if setpoint is not None and _fresh(setpoint[1], setpoint[2], now, wall_now,
                                                                         s.setpoint_timeout) else None
         return CycleInput(torque=torque, torque_allowed=inhibit == 0, inhibit_flags=inhibit,
-                          stop_category=stop_category, setpoint_crank_angle=setpoint_angle)
+                          stop_category=stop_category, setpoint_crank_angle=setpoint_angle,
+                          target_crank_angle=angle, target_crank_velocity=velocity, command_serial=serial,
+                          command_age=age)
 
 
 def _fresh(received: float, stamp: float, now: float, wall_now: float, timeout: float) -> bool:

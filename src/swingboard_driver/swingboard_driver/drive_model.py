@@ -1,8 +1,35 @@
 """The emulated CiA 402 servo drive's behaviour, independent of CAN: its own power state
-machine, cyclic synchronous torque, quick stop, fault reaction, holding brake and the plant.
+machine, the cyclic synchronous modes with the loops a real drive closes, its limits, quick stop,
+fault reaction, holding brake and the plant.
 
-Used by the emulated CAN drive (``emulator.py``, clocked by SYNC frames) and by the plant
-backend (``plant_backend.py``, clocked by the master's cycle directly).
+Used by the emulated CAN drive (``emulator.py``, stepped by SYNC) and by the plant backend
+(``plant_backend.py``, stepped by the master's cycle directly). Both configure it through
+:meth:`DriveModel.write_object`, with the objects and units of the drive's EDS.
+
+The drive law, once per SYNC period ``dt`` in Operation enabled (SI at the crank inside):
+
+* CSP (mode 8): position demand = target position 0x607A, clamped to the software position
+  limits 0x607D (and the velocity offset dropped while clamped); velocity demand =
+  ``Kp * (position demand - position actual) + velocity offset 0x60B1``, clamped to the max
+  motor speed 0x6080; torque = velocity PI (``Kv``, integral time ``Tn``) + torque offset 0x60B2,
+  clamped to 0x6072 (conditional integration: the integral holds while the torque clamp or the
+  speed clamp binds in the direction of the error).
+  Following error beyond 0x6065 for longer than 0x6066 faults the drive (EMCY 0x8611).
+* CSV (mode 9): velocity demand = target velocity 0x60FF + velocity offset 0x60B1, then as CSP.
+* CST (mode 10): torque = target torque 0x6071 + torque offset 0x60B2, clamped to 0x6072 (the
+  speed is only supervised, below).
+* Every mode, powered: actual position outside 0x607D faults the drive (EMCY 0x8612), a speed
+  beyond ``overspeed_factor`` x 0x6080 faults it (EMCY 0x8400); the fault reaction removes torque
+  at once and the brake stops the crank.
+
+Gains are the drive's own objects (units in the EDS): position loop gain 0x60FB:1 in 0.001/s,
+velocity loop gain 0x60F9:1 in uN*m per rad/s and integral time 0x60F9:2 in us, both at the
+motor shaft (the crank sees ``Kv x gear ratio^2``). 0x60C2 (interpolation period) is the period
+of the target updates; the master updates every SYNC, so it equals the SYNC period.
+
+Mode switching: 0x6060 takes effect at the next SYNC while the power stage is off; while in
+Operation enabled the drive keeps its mode (0x6061 shows the mode in effect; the master checks it
+before it enables and before it commands).
 
 Holding brake: engaged whenever the power stage is not enabled (any state but Operation enabled
 and Quick stop active). An engaged brake decelerates a moving crank with ``brake_torque`` and
@@ -12,19 +39,24 @@ off never drops the board.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Callable
 
-from .cia402 import (MODE_CYCLIC_SYNCHRONOUS_TORQUE, DriveState, drive_transition, statusword_for)
-from .pdo import Tpdo1, Tpdo2
+from .cia402 import (CYCLIC_MODES, MODE_CYCLIC_SYNCHRONOUS_POSITION, MODE_CYCLIC_SYNCHRONOUS_TORQUE,
+                     MODE_CYCLIC_SYNCHRONOUS_VELOCITY, DriveState, drive_transition, statusword_for)
+from .pdo import RxCommand, Tpdo1, Tpdo2
 from .units import DriveScaling, wrap_int32
 
 POWERED = (DriveState.OPERATION_ENABLED, DriveState.QUICK_STOP_ACTIVE)
+EMCY_OVER_SPEED = 0x8400           # velocity/speed controller: motor speed beyond the limit
+EMCY_FOLLOWING_ERROR = 0x8611
+EMCY_POSITION_LIMIT = 0x8612       # reference / software position limit
+FOLLOWING_ERROR_OFF = 0xFFFFFFFF   # 0x6065 value that switches the supervision off
 
 
 @dataclass
 class DriveModelConfig:
-    """Drive-side settings (defaults of the EDS; the master overwrites some by SDO).
+    """Drive-side settings (the EDS defaults; the master overwrites them by SDO at configure).
 
     Attributes
     ----------
@@ -33,11 +65,28 @@ class DriveModelConfig:
     quick_stop_deceleration : float
         0x6085 in increments/s^2 at the motor.
     mode_of_operation : int
-        0x6060 (10 = cyclic synchronous torque).
+        0x6060 as written (8 CSP, 9 CSV, 10 CST); 0x6061 shows the mode in effect.
     brake_torque : float
         N*m at the crank the holding brake exerts while the crank moves.
     velocity_gain, velocity_integral_gain : float
-        The drive's velocity loop during a quick stop, N*m/(rad/s) and N*m/rad at the crank.
+        The drive's velocity loop (CSP, CSV, quick stop), N*m/(rad/s) and N*m/rad at the crank
+        (from 0x60F9:1 and 0x60F9:2).
+    position_gain : float
+        1/s, the position loop gain (0x60FB:1).
+    max_motor_speed : float
+        rpm at the motor, 0x6080.
+    overspeed_factor : float
+        The drive faults beyond this multiple of 0x6080.
+    position_limits : tuple of int
+        0x607D:1, 0x607D:2 in increments; min >= max switches them off (the EDS default 0, 0).
+    following_error_window : int
+        0x6065 in increments (0xFFFFFFFF = off).
+    following_error_timeout : float
+        s, 0x6066.
+    target_velocity : int
+        0x60FF in increments/s (CSV; the master keeps it 0 and sends the velocity in 0x60B1).
+    interpolation_period : float
+        s, 0x60C2 (value x 10^index).
     standstill_velocity : float
         rad/s at the crank below which a quick stop is complete.
     quick_stop_margin : float
@@ -48,10 +97,19 @@ class DriveModelConfig:
     quick_stop_deceleration: float = 1.0e6
     mode_of_operation: int = 0
     brake_torque: float = 80.0
-    velocity_gain: float = 20.0
-    velocity_integral_gain: float = 400.0
+    velocity_gain: float = 15.0
+    velocity_integral_gain: float = 300.0
+    position_gain: float = 20.0
+    max_motor_speed: float = 3000.0
+    overspeed_factor: float = 1.2
+    position_limits: tuple = (0, 0)
+    following_error_window: int = FOLLOWING_ERROR_OFF
+    following_error_timeout: float = 0.01
+    target_velocity: int = 0
+    interpolation_period: float = 0.001
     standstill_velocity: float = 0.02
     quick_stop_margin: float = 0.5
+    interpolation_raw: tuple = field(default=(1, -3), repr=False)
 
 
 class DriveModel:
@@ -82,23 +140,82 @@ class DriveModel:
         self.safe_torque_off = False
         self.torque_actual_offset = 0.0
         self.state = DriveState.SWITCH_ON_DISABLED
+        self.mode_display = 0                      # 0x6061, the mode in effect
         self.error_code = 0
         self.error_register = 0
         self.fault_causes: set[int] = set()       # error codes whose cause is still present
+        self.pending_emcy: list[int] = []         # faults the drive raised itself, to be sent
         self.applied_torque = 0.0                  # N*m at the crank this cycle
-        self.target_torque = 0                     # per mille, latest RPDO
+        self.command = RxCommand()                 # latest RPDO values, applied at the next SYNC
         self.controlword = 0
+        self.following_error = 0                   # 0x60F4, increments
+        self.position_demand = 0                   # increments, after the software limits
+        self.velocity_demand = 0.0                 # rad/s at the crank
         self._previous_controlword = 0
         self._held_angle: float | None = initial_crank_angle
         self._plant = make_plant(initial_crank_angle, 0.0)
         self._quick_stop: dict | None = None
+        self._integral = 0.0                       # N*m, the velocity loop's integral
+        self._demand_clamped = 0                   # +1 / -1 while 0x6080 clamps the velocity demand
+        self._following_since: float | None = None
         self._time = 0.0
 
+    @property
+    def target_torque(self) -> int:
+        """0x6071 of the latest RPDO, per mille."""
+        return self.command.target_torque
+
     # -- inputs ---------------------------------------------------------------------------
-    def write_rpdo(self, controlword: int, target_torque: int):
-        """The latest RPDO1 (applied at the next SYNC)."""
+    def write_rpdo(self, controlword: int, target_torque: int | RxCommand):
+        """The latest RPDOs (applied at the next SYNC): the controlword and either the CST
+        target torque (per mille) or the full :class:`RxCommand`."""
         self.controlword = controlword
-        self.target_torque = target_torque
+        self.command = target_torque if isinstance(target_torque, RxCommand) else RxCommand(target_torque=target_torque)
+
+    def write_object(self, index: int, subindex: int, value: int) -> bool:
+        """An SDO write of a drive-profile object (raw value in the EDS's units). False if the
+        object is not one the drive law uses (the caller just stores it)."""
+        config, scaling = self.config, self.scaling
+        ratio_squared = scaling.gear_ratio ** 2
+        if index == 0x6072:
+            config.max_torque_per_mille = value
+        elif index == 0x6085:
+            config.quick_stop_deceleration = float(value)
+        elif index == 0x6060:
+            config.mode_of_operation = value
+        elif index == 0x6080:
+            config.max_motor_speed = float(value)
+        elif index == 0x60FB and subindex == 1:
+            config.position_gain = value * 1e-3
+        elif index == 0x60F9 and subindex == 1:
+            integral_time = config.velocity_gain / config.velocity_integral_gain if config.velocity_integral_gain else 0.0
+            config.velocity_gain = value * 1e-6 * ratio_squared
+            config.velocity_integral_gain = config.velocity_gain / integral_time if integral_time else 0.0
+        elif index == 0x60F9 and subindex == 2:
+            config.velocity_integral_gain = config.velocity_gain / (value * 1e-6) if value else 0.0
+        elif index == 0x607D and subindex in (1, 2):
+            low, high = config.position_limits
+            config.position_limits = (value, high) if subindex == 1 else (low, value)
+        elif index == 0x6065:
+            config.following_error_window = value
+        elif index == 0x6066:
+            config.following_error_timeout = value * 1e-3
+        elif index == 0x60FF:
+            config.target_velocity = value
+        elif index == 0x60C2 and subindex in (1, 2):
+            mantissa, exponent = config.interpolation_raw
+            config.interpolation_raw = (value, exponent) if subindex == 1 else (mantissa, value)
+            config.interpolation_period = config.interpolation_raw[0] * 10.0 ** config.interpolation_raw[1]
+        else:
+            return False
+        return True
+
+    def read_object(self, index: int, subindex: int = 0) -> int | None:
+        """Live values of the drive (None: the stored object value applies)."""
+        live = {0x603F: self.error_code, 0x1001: self.error_register, 0x6041: statusword_for(self.state),
+                0x6061: self.mode_display, 0x60F4: self.following_error,
+                0x6064: self._position_actual()}
+        return live.get(index)
 
     def raise_fault(self, error_code: int, persistent: bool = False):
         """Enter Fault reaction active -> Fault with ``error_code`` (0x603F).
@@ -120,6 +237,11 @@ class DriveModel:
         else:
             self.fault_causes.discard(error_code)
 
+    def take_emcy(self) -> list[int]:
+        """Error codes of the faults the drive raised by itself since the last call (to send as EMCY)."""
+        codes, self.pending_emcy = self.pending_emcy, []
+        return codes
+
     @property
     def fault_cause_present(self) -> bool:
         return bool(self.fault_causes)
@@ -137,6 +259,11 @@ class DriveModel:
     def crank_velocity(self) -> float:
         return 0.0 if self._held_angle is not None else self._plant.crank_velocity
 
+    @property
+    def max_crank_speed(self) -> float:
+        """rad/s at the crank of 0x6080."""
+        return self.config.max_motor_speed * 2.0 * math.pi / 60.0 / self.scaling.gear_ratio
+
     # -- the SYNC step ----------------------------------------------------------------------
     def sync(self, dt: float) -> tuple[Tpdo1, Tpdo2]:
         """Apply the latest RPDO, advance the drive and the plant by ``dt`` s, sample the TPDOs."""
@@ -151,21 +278,69 @@ class DriveModel:
             self.state = before                  # STO: the power stage cannot be enabled
         if before == DriveState.FAULT and self.state != DriveState.FAULT:
             self.error_code, self.error_register = 0, 0
+        if self.state != DriveState.OPERATION_ENABLED and self.mode_display != self.config.mode_of_operation:
+            self.mode_display = self.config.mode_of_operation     # mode switch with the power stage off
+        if self.state == DriveState.OPERATION_ENABLED and before != self.state:
+            self._integral, self._following_since = 0.0, None       # the loops start afresh
         if self.state == DriveState.QUICK_STOP_ACTIVE and before != DriveState.QUICK_STOP_ACTIVE:
             self._start_quick_stop()
         torque = self._torque(dt)
         self._advance(torque, dt)
+        self._supervise(dt)
         return self._sample()
 
     def _torque(self, dt: float) -> float:
         limit = self.scaling.crank_torque(self.config.max_torque_per_mille)
         if self.state == DriveState.OPERATION_ENABLED:
-            if self.config.mode_of_operation != MODE_CYCLIC_SYNCHRONOUS_TORQUE:
-                return 0.0
-            return max(-limit, min(limit, self.scaling.crank_torque(self.target_torque)))
+            mode = self.mode_display
+            if mode == MODE_CYCLIC_SYNCHRONOUS_TORQUE:
+                return self._torque_mode(limit)
+            if mode in (MODE_CYCLIC_SYNCHRONOUS_POSITION, MODE_CYCLIC_SYNCHRONOUS_VELOCITY):
+                return self._velocity_loop(self._velocity_demand(mode), limit, dt,
+                                           self.scaling.crank_torque(self.command.torque_offset))
+            return 0.0
         if self.state == DriveState.QUICK_STOP_ACTIVE:
             return max(-limit, min(limit, self._quick_stop_torque(dt)))
         return 0.0
+
+    def _torque_mode(self, limit: float) -> float:
+        command = self.command
+        return max(-limit, min(limit, self.scaling.crank_torque(command.target_torque + command.torque_offset)))
+
+    def _velocity_demand(self, mode: int) -> float:
+        increments = self.scaling.increments_per_crank_rad
+        command = self.command
+        velocity_offset = command.velocity_offset
+        if mode == MODE_CYCLIC_SYNCHRONOUS_POSITION:
+            target = command.target_position
+            low, high = self.config.position_limits
+            if low < high and not low <= target <= high:
+                target = min(high, max(low, target))
+                # At a software limit the feed-forward must not push past it.
+                if (target == high and velocity_offset > 0) or (target == low and velocity_offset < 0):
+                    velocity_offset = 0
+            self.position_demand = target
+            self.following_error = wrap_int32(target - self._position_actual())
+            demand = self.config.position_gain * self.following_error / increments + velocity_offset / increments
+        else:
+            demand = (self.config.target_velocity + velocity_offset) / increments
+        speed = self.max_crank_speed
+        self.velocity_demand = max(-speed, min(speed, demand))
+        self._demand_clamped = (demand > speed) - (demand < -speed)
+        return self.velocity_demand
+
+    def _velocity_loop(self, demand: float, limit: float, dt: float, feedforward: float) -> float:
+        config = self.config
+        error = demand - self.crank_velocity
+        unclamped = config.velocity_gain * error + self._integral + feedforward
+        torque = max(-limit, min(limit, unclamped))
+        # Conditional integration: the integral holds while the torque clamp, or the 0x6080 clamp
+        # of the demand, binds in the error's direction (no wind-up on a runaway demand).
+        torque_free = torque == unclamped or (unclamped > limit) != (error > 0.0)
+        demand_free = not self._demand_clamped or (self._demand_clamped > 0) != (error > 0.0)
+        if torque_free and demand_free:
+            self._integral += config.velocity_integral_gain * error * dt
+        return torque
 
     def _start_quick_stop(self):
         deceleration = self.config.quick_stop_deceleration / self.scaling.increments_per_crank_rad
@@ -193,20 +368,48 @@ class DriveModel:
             if self._held_angle is not None:                # brake released: start from rest
                 self._plant = self.make_plant(self._held_angle, 0.0)
                 self._held_angle = None
-            self._plant.step(torque, dt, external_torque=self.external_torque)
+            self._plant.step_held(torque, dt, external_torque=self.external_torque)
             return
         if self._held_angle is not None:
             return
         velocity = self._plant.crank_velocity
         braking = -math.copysign(self.config.brake_torque, velocity)
-        self._plant.step(0.0, dt, external_torque=self.external_torque + braking)
+        self._plant.step_held(0.0, dt, external_torque=self.external_torque + braking)
         if self._plant.crank_velocity * velocity <= 0.0:    # came to rest within the step: hold
             self._held_angle = self._plant.crank_angle
 
+    def _supervise(self, dt: float):
+        """The drive's own limits: software position limits, over-speed, following error."""
+        if self.state not in POWERED:
+            self._following_since = None
+            return
+        config = self.config
+        low, high = config.position_limits
+        if low < high and not low <= self._position_actual() <= high:
+            self._fault(EMCY_POSITION_LIMIT)
+        elif abs(self.crank_velocity) > config.overspeed_factor * self.max_crank_speed:
+            self._fault(EMCY_OVER_SPEED)
+        elif (self.state == DriveState.OPERATION_ENABLED and self.mode_display == MODE_CYCLIC_SYNCHRONOUS_POSITION
+              and config.following_error_window != FOLLOWING_ERROR_OFF
+              and abs(self.following_error) > config.following_error_window):
+            if self._following_since is None:
+                self._following_since = self._time
+            if self._time - self._following_since >= config.following_error_timeout:
+                self._fault(EMCY_FOLLOWING_ERROR)
+        else:
+            self._following_since = None
+
+    def _fault(self, code: int):
+        self.raise_fault(code)
+        self.pending_emcy.append(code)
+        self._following_since = None
+
+    def _position_actual(self) -> int:
+        return wrap_int32(round(self.scaling.position_increments(self.crank_angle)) + self.position_offset)
+
     def _sample(self) -> tuple[Tpdo1, Tpdo2]:
-        position = wrap_int32(round(self.scaling.position_increments(self.crank_angle)) + self.position_offset)
-        follows = self.config.mode_of_operation == MODE_CYCLIC_SYNCHRONOUS_TORQUE
-        return (Tpdo1(statusword_for(self.state, follows), position,
+        follows = self.state == DriveState.OPERATION_ENABLED and self.mode_display in CYCLIC_MODES
+        return (Tpdo1(statusword_for(self.state, follows), self._position_actual(),
                       self.scaling.torque_per_mille(self.applied_torque + self.torque_actual_offset)),
                 Tpdo2(round(self.scaling.velocity_increments(self.crank_velocity)), self.error_code,
-                      self.config.mode_of_operation))
+                      self.mode_display))

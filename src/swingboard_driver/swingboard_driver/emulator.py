@@ -2,14 +2,16 @@
 EDS plus what LocalNode does not do by itself.
 
 * NMT: reset (sends the boot-up message, then pre-operational), start, stop.
-* TPDO1/TPDO2 on every SYNC; RPDO1 applied at the next SYNC (synchronous PDOs).
+* TPDO1/TPDO2 on every SYNC; RPDO1/RPDO2 applied at the next SYNC (synchronous PDOs).
 * Heartbeat producer (0x1017) and consumer of the master's heartbeat (0x1016); with 0x6007 = 1
   a lost master heartbeat faults the drive with EMCY 0x8130 (the motor must not keep moving
   when the host dies).
 * RPDO deadline (0x1400:5 event timer) and SYNC loss (no SYNC for the same deadline, or for
   ``sync_loss_cycles`` x 0x1006 without one): fault with EMCY 0x8250 / 0x8700, so the drive never
   holds the last torque.
-* The drive itself (:class:`DriveModel`): power state machine, CST, quick stop, brake, plant.
+* The drive itself (:class:`DriveModel`): power state machine, CSP/CSV/CST with the drive's own
+  loops and limits (configured through its objects by SDO), quick stop, brake, plant; the faults
+  it raises by itself (following error, position limit, over-speed) are sent as EMCY.
 * Fault injection for tests: drop or delay frames, inject an EMCY, stop the heartbeat, patient
   resistance torque, raw frames.
 
@@ -35,7 +37,6 @@ import can
 import canopen
 
 from . import pdo
-from .cia402 import statusword_for
 from .drive_model import DriveModel, DriveModelConfig
 from .sync_bus import drain, pause_notifier, resume_notifier
 from .faults import EMCY_HEARTBEAT, EMCY_PDO_LENGTH, EMCY_RPDO_TIMEOUT, EMCY_SYNC_LOST
@@ -45,7 +46,8 @@ from .units import DriveScaling
 logger = logging.getLogger(__name__)
 
 from .pdo import NMT_INITIALISING, NMT_OPERATIONAL, NMT_PRE_OPERATIONAL, NMT_STOPPED
-_SUPPORTED_MAPS = {0x1600: pdo.RPDO1_MAP, 0x1A00: pdo.TPDO1_MAP, 0x1A01: pdo.TPDO2_MAP}
+_SUPPORTED_MAPS = {0x1600: pdo.RPDO1_MAP, 0x1601: pdo.RPDO2_MAP, 0x1A00: pdo.TPDO1_MAP,
+                   0x1A01: pdo.TPDO2_MAP}
 
 
 class EmulatedDrive:
@@ -97,6 +99,8 @@ class EmulatedDrive:
         self.nmt_state = NMT_INITIALISING
         self._lock = threading.RLock()
         self._rpdo_cob_id = pdo.RPDO1_BASE + node_id
+        self._rpdo2_cob_id = pdo.RPDO2_BASE + node_id
+        self._rpdo2 = (0, 0)            # velocity offset, target torque of the latest RPDO2
         self._tpdo_cob_ids: list[int | None] = []
         self._master_heartbeat_cob: int | None = None
         self._last = {}                 # "sync" / "rpdo" / "master_heartbeat" / "heartbeat_sent" -> time
@@ -234,28 +238,23 @@ class EmulatedDrive:
                 self._send_emcy(EMCY_PDO_LENGTH)
                 return
         self._rpdo_cob_id = self.node.sdo[0x1400][1].raw & 0x7FF
+        self._rpdo2_cob_id = self.node.sdo[0x1401][1].raw & 0x7FF
         self._tpdo_cob_ids = []
         for com in (0x1800, 0x1801):
             cob = self.node.sdo[com][1].raw
             self._tpdo_cob_ids.append(None if cob & 0x80000000 else cob & 0x7FF)
         self.network.subscribe(self._rpdo_cob_id, self._on_rpdo)
+        self.network.subscribe(self._rpdo2_cob_id, self._on_rpdo2)
         self.nmt_state = NMT_OPERATIONAL
 
     # -- object dictionary hooks --------------------------------------------------------------
     def _on_read(self, index, subindex, od):
-        live = {0x603F: lambda: self.model.error_code, 0x1001: lambda: self.model.error_register,
-                0x6041: lambda: statusword_for(self.model.state), 0x6061: lambda: self.model.config.mode_of_operation}
-        return live[index]() if index in live else None
+        return self.model.read_object(index, subindex)
 
     def _on_write(self, index, subindex, od, data):
         value = od.decode_raw(data)
-        config = self.model.config
-        if index == 0x6072:
-            config.max_torque_per_mille = value
-        elif index == 0x6085:
-            config.quick_stop_deceleration = float(value)
-        elif index == 0x6060:
-            config.mode_of_operation = value
+        if self.model.write_object(index, subindex, value):
+            pass                                           # a drive-law object (DriveModel)
         elif index == 0x1016 and subindex == 1:
             master_id = (value >> 16) & 0x7F
             if self._master_heartbeat_cob is not None:
@@ -284,6 +283,7 @@ class EmulatedDrive:
             self._last_step = now
             self._sync_count += 1
             tpdo1, tpdo2 = self.model.sync(self._sync_period())
+            self._send_model_emcy()
             for cob, payload in zip(self._tpdo_cob_ids, (pdo.pack_tpdo1(tpdo1), pdo.pack_tpdo2(tpdo2))):
                 if cob is not None:
                     self._send(cob, payload)
@@ -297,6 +297,7 @@ class EmulatedDrive:
         period = self._sync_period()
         if self._last_step is not None and now - self._last_step > 3 * period:
             self.model.sync(now - self._last_step)
+            self._send_model_emcy()
             self._last_step = now
 
     def _on_rpdo(self, can_id, data, timestamp):
@@ -304,14 +305,32 @@ class EmulatedDrive:
             return
         with self._lock:
             try:
-                controlword, torque = pdo.unpack_rpdo1(bytes(data))
+                controlword, position, torque_offset = pdo.unpack_rpdo1(bytes(data))
             except pdo.FrameError:
                 self.model.raise_fault(EMCY_PDO_LENGTH)
                 self._send_emcy(EMCY_PDO_LENGTH)
                 return
             self._last["rpdo"] = self._time()
-            self.model.write_rpdo(controlword, torque)
+            velocity_offset, target_torque = self._rpdo2
+            self.model.write_rpdo(controlword, pdo.RxCommand(position, velocity_offset, torque_offset, target_torque))
             self.model.clear_fault_cause(EMCY_RPDO_TIMEOUT)
+
+    def _on_rpdo2(self, can_id, data, timestamp):
+        """RPDO2 (velocity offset, target torque): applied at the next SYNC with RPDO1, in either
+        order. The RPDO deadline watches RPDO1 (it carries the controlword). A malformed RPDO2
+        faults the drive like a malformed RPDO1."""
+        if can_id in self.drop_rx or self.nmt_state != NMT_OPERATIONAL:
+            return
+        with self._lock:
+            try:
+                self._rpdo2 = pdo.unpack_rpdo2(bytes(data))
+            except pdo.FrameError:
+                self.model.raise_fault(EMCY_PDO_LENGTH)
+                self._send_emcy(EMCY_PDO_LENGTH)
+                return
+            command = self.model.command
+            self.model.command = dataclasses.replace(command, velocity_offset=self._rpdo2[0],
+                                                     target_torque=self._rpdo2[1])
 
     def _on_master_heartbeat(self, can_id, data, timestamp):
         if can_id in self.drop_rx:
@@ -383,6 +402,11 @@ class EmulatedDrive:
         logger.info("emulated drive: fault 0x%04X", code)
         self.model.raise_fault(code, persistent=code in (EMCY_HEARTBEAT, EMCY_RPDO_TIMEOUT))
         self._send_emcy(code)
+
+    def _send_model_emcy(self):
+        for code in self.model.take_emcy():
+            logger.info("emulated drive: fault 0x%04X", code)
+            self._send_emcy(code)
 
     def _send_emcy(self, code: int):
         self._send(pdo.EMCY_BASE + self.node_id, pdo.pack_emcy(code, self.model.error_register or 0x01))

@@ -52,7 +52,9 @@ EMCY_DESCRIPTIONS = {
     EMCY_HEARTBEAT: "heartbeat (life guard) error",
     EMCY_RPDO_TIMEOUT: "RPDO timeout",
     EMCY_SYNC_LOST: "SYNC lost",
+    0x8400: "motor over-speed (beyond 0x6080)",
     0x8611: "following error",
+    0x8612: "software position limit (0x607D)",
 }
 
 

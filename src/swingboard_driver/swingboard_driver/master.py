@@ -1,7 +1,26 @@
 """The CiA 402 master's cycle: read the drive's feedback, supervise, step the power state
 machine toward the target, apply the torque (or not), and send - without ever blocking.
 
-One :meth:`DriveMaster.cycle` per SYNC period, called by the cyclic thread. Requests from other
+One :meth:`DriveMaster.cycle` per SYNC period, called by the cyclic thread.
+
+Modes (``mode``, written to 0x6060 at configure; 0x6061 is checked before enabling and before
+every command):
+
+* CST (10): the host's torque goes to 0x6071 (clamped to ``max_torque``).
+* CSP (8): the host sends, once per host control period, a crank position target, its velocity
+  and a torque feed-forward. At every SYNC the master sends ``0x607A = q + v * (j * period)``
+  (``j`` SYNCs since that command arrived: linear in position with the velocity given, as the
+  interpolated modes of CiA 402 do), ``0x60B1 = v`` and ``0x60B2 = torque`` (clamped to
+  ``max_torque``); the drive closes the position and velocity loops. ``j`` starts at the
+  command's age in SYNCs (its stamp is the time its target is for, at most 20 cycles), so the
+  transport latency from the host does not lag the target. A new target farther than
+  ``following_window`` from the measured crank angle is refused (FOLLOWING_ERROR, quick stop).
+  When the command goes stale
+  while everything else is fine, the drive holds the last target (velocity offset 0, the last
+  torque feed-forward) for up to ``command_hold_time``, then the brake takes over.
+* CSV (9): ``0x60B1 = v`` and ``0x60B2 = torque``; the drive closes the velocity loop.
+
+While the drive is not enabled the target position is the actual one, so enabling is bumpless. Requests from other
 threads (enable, halt, recover) are queued and answered through futures. Every fault latches
 with its code and text; the reaction (zero torque with the power stage off, or a quick stop)
 follows at once; only :meth:`request_recover` clears it, and only once its cause is gone.
@@ -12,15 +31,16 @@ import concurrent.futures
 import enum
 import math
 import queue
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import can
 
-from .cia402 import MODE_CYCLIC_SYNCHRONOUS_TORQUE, DriveState, PowerStateMachine, Target, state_from_statusword
+from .cia402 import (MODE_CYCLIC_SYNCHRONOUS_POSITION, MODE_CYCLIC_SYNCHRONOUS_TORQUE, MODE_NAMES, DriveState,
+                     PowerStateMachine, Target, state_from_statusword)
 from .faults import (EMCY_HEARTBEAT, EMCY_RPDO_TIMEOUT, EMCY_SYNC_LOST, Fault, FaultLatch, Reaction,
                      describe_emcy)
-from .pdo import NMT_OPERATIONAL
-from .units import DriveScaling, PositionUnwrapper
+from .pdo import NMT_OPERATIONAL, RxCommand
+from .units import DriveScaling, PositionUnwrapper, wrap_int32
 
 INHIBIT_COMMAND_STALE = 1
 INHIBIT_SAFETY_NOT_OK = 2
@@ -33,6 +53,8 @@ POWERED = (DriveState.OPERATION_ENABLED, DriveState.QUICK_STOP_ACTIVE)
 # The drive's heartbeat is judged only over time the master was running to watch it; a stall long
 # enough to matter trips the drive's own RPDO deadline, which the master latches from its EMCY.
 STALL_CYCLES = 100
+# Longest transport latency a CSP command's interpolation compensates (its age at arrival), cycles.
+MAX_LEAD_CYCLES = 20
 
 
 @dataclass(frozen=True)
@@ -61,6 +83,9 @@ class Supervision:
         s without the drive's heartbeat before DRIVE_HEARTBEAT_LOST latches.
     acceleration_cutoff : float
         Hz, low-pass of the crank acceleration estimated from the velocity.
+    command_hold_time : float
+        s, CSP only: how long the drive holds the last target after the command went stale
+        (0 = the brake at once, as in CST).
     """
 
     max_torque: float = 34.0
@@ -73,6 +98,7 @@ class Supervision:
     enable_timeout: float = 1.0
     heartbeat_timeout: float = 0.15
     acceleration_cutoff: float = 30.0
+    command_hold_time: float = 0.0
 
 
 @dataclass
@@ -84,6 +110,10 @@ class CycleInput:
     inhibit_flags: int = INHIBIT_SAFETY_NOT_OK
     stop_category: int | None = 0        # None = no stop; 0 = torque off now; 1 = quick stop
     setpoint_crank_angle: float | None = None   # rad, fresh reference for the following window
+    target_crank_angle: float | None = None     # rad, CSP position target of the host command
+    target_crank_velocity: float = 0.0          # rad/s, its velocity (feed-forward; CSV command)
+    command_serial: int = 0                     # changes with every new host command
+    command_age: float = 0.0                    # s since its stamp (the time its target is for)
 
 
 @dataclass
@@ -103,6 +133,9 @@ class CycleOutput:
     controlword: int
     statusword: int
     has_feedback: bool
+    target_crank_angle: float = math.nan        # rad, the position target sent (CSP), NaN if none
+    target_crank_velocity: float = 0.0          # rad/s, the velocity offset sent (CSP/CSV)
+    mode_display: int = 0                       # 0x6061
 
 
 class Intent(enum.Enum):
@@ -120,7 +153,11 @@ class _Request:
 class DriveMaster:
     """Cycle logic over a link (:class:`~swingboard_driver.can_link.CanOpenLink` or the plant link)."""
 
-    def __init__(self, link, scaling: DriveScaling, supervision: Supervision, cycle_period: float):
+    def __init__(self, link, scaling: DriveScaling, supervision: Supervision, cycle_period: float,
+                 mode: int = MODE_CYCLIC_SYNCHRONOUS_TORQUE):
+        if mode not in MODE_NAMES:
+            raise ValueError(f"mode {mode} is not one of the cyclic synchronous modes {sorted(MODE_NAMES)}")
+        self.mode = mode
         self.link = link
         self.scaling = scaling
         self.supervision = supervision
@@ -136,6 +173,12 @@ class DriveMaster:
         self._mode_display = 0
         self._error_code = 0
         self._crank_angle = 0.0
+        self._position = 0                       # increments, unwrapped 0x6064
+        self._serial: int | None = None          # host command being interpolated
+        self._base = (0.0, 0.0, 0.0)             # its position, velocity, torque
+        self._since_command = 0                  # SYNCs since it arrived
+        self._last_given: float | None = None    # when a fresh command was last applied (CSP hold)
+        self._hold: tuple[float, float] | None = None   # (position, torque) to hold on a stale command
         self._crank_velocity = 0.0
         self._crank_acceleration = 0.0
         self._measured_torque = 0.0
@@ -165,6 +208,11 @@ class DriveMaster:
 
     # -- the cycle --------------------------------------------------------------------------------
     def cycle(self, now: float, inputs: CycleInput) -> CycleOutput:
+        if (self.mode == MODE_CYCLIC_SYNCHRONOUS_POSITION and inputs.target_crank_angle is None
+                and not inputs.inhibit_flags & INHIBIT_COMMAND_STALE):
+            # A CSP command without a position target is no command: as if it were stale.
+            inputs = replace(inputs, torque=0.0, torque_allowed=False,
+                             inhibit_flags=inputs.inhibit_flags | INHIBIT_COMMAND_STALE)
         self._cycles += 1
         if self._last_cycle is None or now - self._last_cycle > STALL_CYCLES * self.cycle_period:
             self._resumed_at = now        # this master was not running: time it did not watch
@@ -175,30 +223,80 @@ class DriveMaster:
             request = self._requests.get_nowait()
             request.future.set_result(self._handle(request.kind, now))
         self._waiting_for_mode = False
-        target = self._target(inputs)
+        target = self._target(inputs, now)
         self._track_enable(now, target)
         controlword = self._psm.step(self._state, target)
-        torque = 0.0
         inhibit = inputs.inhibit_flags
-        if self._state != DriveState.OPERATION_ENABLED or target != Target.OPERATION_ENABLED:
+        enabled = self._state == DriveState.OPERATION_ENABLED and target == Target.OPERATION_ENABLED
+        if not enabled:
             inhibit |= INHIBIT_NOT_ENABLED
-        if (not inhibit and inputs.torque_allowed and not self.faults
-                and self._stale_cycles <= self.supervision.stale_hold_cycles):
-            limit = self.supervision.max_torque
-            torque = max(-limit, min(limit, inputs.torque))
-        raw_torque = self.scaling.torque_per_mille(torque)
+        give = (not inhibit and inputs.torque_allowed and not self.faults
+                and self._stale_cycles <= self.supervision.stale_hold_cycles)
+        command, torque, target_angle, target_velocity = self._command(now, inputs, give, enabled)
         try:
-            self.link.exchange(controlword, raw_torque, now)
+            self.link.exchange(controlword, command, now)
         except can.CanError as error:
             self._last_send_error_cycle = self._cycles
             self._latch(Fault.BUS_ERROR, f"send failed: {error}", now)
             torque = 0.0
         output = CycleOutput(now, self._state, self._crank_angle, self._crank_velocity, self._crank_acceleration,
-                             self._measured_torque, self.scaling.crank_torque(raw_torque) if torque else 0.0,
-                             self.faults.flags, inhibit, self._last_emcy, self._stale_cycles == 0,
-                             self._stale_cycles, controlword, self._statusword, self._has_feedback)
+                             self._measured_torque, torque, self.faults.flags, inhibit, self._last_emcy,
+                             self._stale_cycles == 0, self._stale_cycles, controlword, self._statusword,
+                             self._has_feedback, target_angle, target_velocity, self._mode_display)
         self.last_output = output
         return output
+
+    # -- the command of this SYNC ---------------------------------------------------------------
+    def _command(self, now: float, inputs: CycleInput, give: bool, enabled: bool):
+        """(RxCommand, torque N*m sent, position target rad or NaN, velocity rad/s) of this SYNC."""
+        scaling, limit = self.scaling, self.supervision.max_torque
+        actual = wrap_int32(self._position)
+        if self.mode == MODE_CYCLIC_SYNCHRONOUS_TORQUE:
+            torque = max(-limit, min(limit, inputs.torque)) if give else 0.0
+            raw = scaling.torque_per_mille(torque)
+            return RxCommand(target_position=actual, target_torque=raw), scaling.crank_torque(raw) if give else 0.0, \
+                math.nan, 0.0
+        csp = self.mode == MODE_CYCLIC_SYNCHRONOUS_POSITION
+        if give and (inputs.target_crank_angle is not None or not csp):
+            if inputs.command_serial != self._serial:       # a new host command: interpolate from it
+                self._serial = inputs.command_serial
+                if csp and abs(inputs.target_crank_angle - self._crank_angle) > self.supervision.following_window:
+                    self._latch(Fault.FOLLOWING_ERROR, f"CSP target {inputs.target_crank_angle:.3f} rad is "
+                                f"{inputs.target_crank_angle - self._crank_angle:+.3f} rad from the measured crank "
+                                f"angle, beyond the window {self.supervision.following_window:.3f} rad", now)
+                    return RxCommand(target_position=actual), 0.0, math.nan, 0.0
+                self._base = (inputs.target_crank_angle if csp else self._crank_angle,
+                              inputs.target_crank_velocity, max(-limit, min(limit, inputs.torque)))
+                # The target is the reference at the command's stamp: start the interpolation
+                # where it is now (transport latency compensated, at most the command timeout).
+                self._since_command = min(round(inputs.command_age / self.cycle_period), MAX_LEAD_CYCLES)
+            else:
+                self._since_command += 1
+            position, velocity, torque = self._base
+            position += velocity * self._since_command * self.cycle_period
+            self._hold, self._last_given = (position, torque), now
+        elif enabled and self._holding(now, inputs):
+            (position, torque), velocity = self._hold, 0.0
+        else:
+            # Not commanding: the target is where the drive is (enabling is bumpless), with the
+            # host's torque as the feed-forward the drive starts from.
+            self._hold, self._serial = None, None
+            position, velocity = self._crank_angle, 0.0
+            torque = max(-limit, min(limit, inputs.torque)) if not self.faults else 0.0
+            raw = RxCommand(target_position=actual, torque_offset=scaling.torque_per_mille(torque))
+            return raw, 0.0, math.nan, 0.0
+        raw_torque = scaling.torque_per_mille(torque)
+        command = RxCommand(target_position=wrap_int32(round(scaling.position_increments(position))) if csp else actual,
+                            velocity_offset=round(scaling.velocity_increments(velocity)),
+                            torque_offset=raw_torque)
+        return command, scaling.crank_torque(raw_torque), position if csp else math.nan, velocity
+
+    def _holding(self, now: float, inputs: CycleInput) -> bool:
+        """CSP: a stale host command (and nothing else wrong) is bridged by holding the last target."""
+        return (self.mode == MODE_CYCLIC_SYNCHRONOUS_POSITION and self._hold is not None
+                and self._last_given is not None and now - self._last_given <= self.supervision.command_hold_time
+                and inputs.inhibit_flags in (INHIBIT_COMMAND_STALE, 0) and inputs.stop_category is None
+                and not self.faults and self._stale_cycles <= self.supervision.stale_hold_cycles)
 
     # -- feedback ---------------------------------------------------------------------------------
     def _read(self, now: float):
@@ -226,7 +324,8 @@ class DriveMaster:
             derivative = (velocity - self._crank_velocity) / self.cycle_period
             self._crank_acceleration += alpha * (derivative - self._crank_acceleration)
         self._crank_velocity = velocity
-        self._crank_angle = self.scaling.crank_angle(self._unwrapper.update(tpdo1.position))
+        self._position = self._unwrapper.update(tpdo1.position)
+        self._crank_angle = self.scaling.crank_angle(self._position)
         self._measured_torque = self.scaling.crank_torque(tpdo1.torque)
         self._has_feedback = True
 
@@ -338,7 +437,7 @@ class DriveMaster:
             return True, f"cleared {cleared}; drive disabled, call enable to give torque"
         return False, f"unknown request {kind!r}"
 
-    def _target(self, inputs: CycleInput) -> Target:
+    def _target(self, inputs: CycleInput, now: float) -> Target:
         powered = self._state in POWERED
         if self.faults:
             quick = self.faults.reaction() == Reaction.QUICK_STOP and powered
@@ -353,12 +452,14 @@ class DriveMaster:
             return Target.QUICK_STOP if powered else Target.SWITCHED_ON
         if inputs.stop_category is not None or inputs.inhibit_flags & INHIBIT_SAFETY_NOT_OK:
             return Target.SWITCHED_ON                      # power stage off, brake holds
-        if inputs.inhibit_flags & (INHIBIT_COMMAND_STALE | INHIBIT_TORQUE_OFF):
+        if inputs.inhibit_flags & (INHIBIT_COMMAND_STALE | INHIBIT_TORQUE_OFF) and not (
+                self._state == DriveState.OPERATION_ENABLED and self._holding(now, inputs)):
             # No torque to give: an enabled power stage would let gravity drop the board, so the
             # brake holds until a fresh command (the controller's holding torque at least) arrives.
+            # (CSP bridges a short stale spell by holding the last target: see _holding.)
             return Target.SWITCHED_ON
-        if self._mode_display != MODE_CYCLIC_SYNCHRONOUS_TORQUE:
-            self._waiting_for_mode = True                  # never enable before the mode is CST
+        if self._mode_display != self.mode:
+            self._waiting_for_mode = True                  # never enable before 0x6061 shows the mode
             return Target.SWITCHED_ON
         return Target.OPERATION_ENABLED
 

@@ -1,6 +1,10 @@
 """The cyclic PDO layout of the bed's drive and its packing (struct, little-endian as CANopen).
 
-RPDO1 (master -> drive, 4 bytes): controlword 0x6040 (UINT16), target torque 0x6071 (INT16).
+RPDO1 (master -> drive, 8 bytes): controlword 0x6040 (UINT16), target position 0x607A (INT32),
+    torque offset 0x60B2 (INT16).
+RPDO2 (master -> drive, 6 bytes): velocity offset 0x60B1 (INT32), target torque 0x6071 (INT16).
+    One map serves the three cyclic modes: CSP uses 0x607A + 0x60B1 + 0x60B2, CSV 0x60B1 (+ 0x60FF,
+    configured 0) + 0x60B2, CST 0x6071 + 0x60B2 (see :class:`RxCommand`).
 TPDO1 (drive -> master, 8 bytes): statusword 0x6041 (UINT16), position actual 0x6064 (INT32),
     torque actual 0x6077 (INT16).
 TPDO2 (drive -> master, 7 bytes): velocity actual 0x606C (INT32), error code 0x603F (UINT16),
@@ -19,6 +23,7 @@ from dataclasses import dataclass
 SYNC_COB_ID = 0x80
 EMCY_BASE = 0x80
 RPDO1_BASE = 0x200
+RPDO2_BASE = 0x300
 TPDO1_BASE = 0x180
 TPDO2_BASE = 0x280
 HEARTBEAT_BASE = 0x700
@@ -28,11 +33,13 @@ NMT_COB_ID = 0x000
 NMT_INITIALISING, NMT_STOPPED, NMT_OPERATIONAL, NMT_PRE_OPERATIONAL = 0, 4, 5, 127
 
 # (index, subindex, bits) per mapped object, in frame order.
-RPDO1_MAP = ((0x6040, 0, 16), (0x6071, 0, 16))
+RPDO1_MAP = ((0x6040, 0, 16), (0x607A, 0, 32), (0x60B2, 0, 16))
+RPDO2_MAP = ((0x60B1, 0, 32), (0x6071, 0, 16))
 TPDO1_MAP = ((0x6041, 0, 16), (0x6064, 0, 32), (0x6077, 0, 16))
 TPDO2_MAP = ((0x606C, 0, 32), (0x603F, 0, 16), (0x6061, 0, 8))
 
-_RPDO1 = struct.Struct("<Hh")
+_RPDO1 = struct.Struct("<Hih")
+_RPDO2 = struct.Struct("<ih")
 _TPDO1 = struct.Struct("<Hih")
 _TPDO2 = struct.Struct("<iHb")
 _EMCY = struct.Struct("<HB5s")
@@ -61,15 +68,49 @@ class Tpdo2:
     mode_display: int    # 0x6061
 
 
-def pack_rpdo1(controlword: int, target_torque: int) -> bytes:
+@dataclass(frozen=True)
+class RxCommand:
+    """The command values of one SYNC, in drive units (what RPDO1 + RPDO2 carry besides the
+    controlword).
+
+    Attributes
+    ----------
+    target_position : int
+        0x607A, increments (INT32, wrapped like 0x6064); CSP only.
+    velocity_offset : int
+        0x60B1, increments/s; the velocity feed-forward in CSP, the velocity command in CSV.
+    torque_offset : int
+        0x60B2, per mille of rated torque; the torque feed-forward in CSP/CSV, additive in CST.
+    target_torque : int
+        0x6071, per mille of rated torque; CST only.
+    """
+
+    target_position: int = 0
+    velocity_offset: int = 0
+    torque_offset: int = 0
+    target_torque: int = 0
+
+
+def pack_rpdo1(controlword: int, target_position: int, torque_offset: int) -> bytes:
     """RPDO1 payload; raises struct.error on out-of-range values (never silently wraps)."""
-    return _RPDO1.pack(controlword, target_torque)
+    return _RPDO1.pack(controlword, target_position, torque_offset)
 
 
-def unpack_rpdo1(data: bytes) -> tuple[int, int]:
-    """(controlword, target torque per mille) of an RPDO1 payload."""
+def unpack_rpdo1(data: bytes) -> tuple[int, int, int]:
+    """(controlword, target position, torque offset) of an RPDO1 payload."""
     _check_length("RPDO1", data, _RPDO1.size)
     return _RPDO1.unpack(data)
+
+
+def pack_rpdo2(velocity_offset: int, target_torque: int) -> bytes:
+    """RPDO2 payload; raises struct.error on out-of-range values (never silently wraps)."""
+    return _RPDO2.pack(velocity_offset, target_torque)
+
+
+def unpack_rpdo2(data: bytes) -> tuple[int, int]:
+    """(velocity offset, target torque) of an RPDO2 payload."""
+    _check_length("RPDO2", data, _RPDO2.size)
+    return _RPDO2.unpack(data)
 
 
 def pack_tpdo1(value: Tpdo1) -> bytes:

@@ -8,10 +8,9 @@ from __future__ import annotations
 
 import time
 
-from .can_link import Feedback, LinkSettings
-from .cia402 import MODE_CYCLIC_SYNCHRONOUS_TORQUE
+from .can_link import Feedback, LinkSettings, drive_objects
 from .drive_model import DriveModel
-from .pdo import NMT_OPERATIONAL
+from .pdo import NMT_OPERATIONAL, RxCommand
 
 
 class PlantLink:
@@ -35,14 +34,13 @@ class PlantLink:
         pass
 
     def configure(self):
-        """The settings the CAN master writes by SDO, written into the model directly."""
-        config, scaling = self.model.config, self.model.scaling
-        config.max_torque_per_mille = self.settings.max_torque_per_mille
-        config.quick_stop_deceleration = scaling.crank_acceleration_to_increments(self.settings.quick_stop_deceleration)
-        config.mode_of_operation = MODE_CYCLIC_SYNCHRONOUS_TORQUE
+        """The objects the CAN master writes by SDO, written into the model directly."""
+        crank_angle = self.model.scaling.crank_angle(self.model.read_object(0x6064))
+        for index, subindex, value in drive_objects(self.settings, self.model.scaling, crank_angle):
+            self.model.write_object(index, subindex, value)
 
-    def exchange(self, controlword: int, target_torque: int, now: float):
-        self.model.write_rpdo(controlword, target_torque)
+    def exchange(self, controlword: int, command: RxCommand | int, now: float):
+        self.model.write_rpdo(controlword, command)
         tpdo1, tpdo2 = self.model.sync(self.cycle_period)
         self._fresh = Feedback(tpdo1, tpdo2, now)
 
@@ -51,7 +49,8 @@ class PlantLink:
         return fresh
 
     def take_events(self) -> list:
-        return []
+        """The faults the drive raised itself (following error, limits), as the EMCY would say."""
+        return [("emcy", code, self.model.error_register or 0x01) for code in self.model.take_emcy()]
 
     def drive_heartbeat_age(self, now: float) -> float:
         return 0.0

@@ -80,16 +80,17 @@ def test_fault_reset_not_sent_when_not_in_fault():
 
 
 def test_rpdo_and_tpdo_round_trips():
-    assert pdo.unpack_rpdo1(pdo.pack_rpdo1(0x0F, -1234)) == (0x0F, -1234)
+    assert pdo.unpack_rpdo1(pdo.pack_rpdo1(0x0F, -(1 << 31), -1234)) == (0x0F, -(1 << 31), -1234)
+    assert pdo.unpack_rpdo2(pdo.pack_rpdo2(-436906, 1234)) == (-436906, 1234)
     tpdo1 = pdo.Tpdo1(0x1237, -(1 << 31), 32767)
     assert pdo.unpack_tpdo1(pdo.pack_tpdo1(tpdo1)) == tpdo1
     tpdo2 = pdo.Tpdo2(-436906, 0x8130, 10)
     assert pdo.unpack_tpdo2(pdo.pack_tpdo2(tpdo2)) == tpdo2
-    assert pdo.pack_rpdo1(0x0F, 1000) == b"\x0f\x00\xe8\x03"     # little-endian as CANopen
+    assert pdo.pack_rpdo1(0x0F, 1, 1000) == b"\x0f\x00\x01\x00\x00\x00\xe8\x03"   # little-endian as CANopen
     assert pdo.unpack_emcy(pdo.pack_emcy(0x8130, 0x11)) == (0x8130, 0x11)
 
 
-@pytest.mark.parametrize("unpack, length", [(pdo.unpack_rpdo1, 4), (pdo.unpack_tpdo1, 8),
+@pytest.mark.parametrize("unpack, length", [(pdo.unpack_rpdo1, 8), (pdo.unpack_rpdo2, 6), (pdo.unpack_tpdo1, 8),
                                             (pdo.unpack_tpdo2, 7), (pdo.unpack_emcy, 8)])
 def test_wrong_length_frames_are_rejected(unpack, length):
     for wrong in (0, length - 1, length + 1):
@@ -101,12 +102,14 @@ def test_wrong_length_frames_are_rejected(unpack, length):
 
 def test_out_of_range_values_are_never_wrapped():
     with pytest.raises(struct.error):
-        pdo.pack_rpdo1(0x0F, 40000)
+        pdo.pack_rpdo1(0x0F, 0, 40000)
+    with pytest.raises(struct.error):
+        pdo.pack_rpdo1(0x0F, 1 << 31, 0)
 
 
 def test_layout_fits_and_bus_load():
     assert pdo.mapping_entry(0x6064, 0, 32) == 0x60640020
-    for layout, size in ((pdo.RPDO1_MAP, 4), (pdo.TPDO1_MAP, 8), (pdo.TPDO2_MAP, 7)):
+    for layout, size in ((pdo.RPDO1_MAP, 8), (pdo.RPDO2_MAP, 6), (pdo.TPDO1_MAP, 8), (pdo.TPDO2_MAP, 7)):
         assert sum(bits for _, _, bits in layout) == 8 * size
-    bits = sum(pdo.frame_bits(n) for n in (0, 4, 8, 7))
-    assert 0.3 < bits * 1000 / 1e6 < 0.5                        # ~40 % of 1 Mbit/s at 1 kHz
+    bits = sum(pdo.frame_bits(n) for n in (8, 6, 0, 8, 7))
+    assert 0.5 < bits * 1000 / 1e6 < 0.6                        # ~57 % of 1 Mbit/s at 1 kHz (CSP maps)

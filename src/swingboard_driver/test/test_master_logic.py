@@ -30,13 +30,15 @@ class ScriptedLink:
         self.state = DriveState.OPERATION_ENABLED
         self.answer = True
         self.sent = []
+        self.commands = []                 # the RxCommand of every cycle
         self.fail = False
         self.events = []
 
     def exchange(self, controlword, torque, now):
         if self.fail:
             raise can.CanOperationError("bus off")
-        self.sent.append((controlword, torque))
+        self.sent.append((controlword, torque.target_torque))
+        self.commands.append(torque)
 
     def take_feedback(self):
         if not self.answer:

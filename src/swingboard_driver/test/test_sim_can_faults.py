@@ -316,6 +316,9 @@ def test_candump_log_of_every_frame(tmp_path):
     assert 0x000 in ids and 0x702 in ids                    # NMT reset and the boot-up
     assert 0x602 in ids and 0x582 in ids                    # SDO configuration both ways
     assert ids.count(0x080) == 5 and ids.count(0x202) == 5  # SYNC and RPDO1 per exchange
+    assert ids.count(0x302) == 5                            # and RPDO2
     assert ids.count(0x182) >= 4 and ids.count(0x282) >= 4  # TPDOs answering them
     rpdo = [frame for frame in frames if frame.arbitration_id == 0x202][0]
-    assert bytes(rpdo.data) == pdo.pack_rpdo1(0x06, 0)
+    assert bytes(rpdo.data) == pdo.pack_rpdo1(0x06, 0, 0)   # an int command: CST target torque
+    rpdo2 = [frame for frame in frames if frame.arbitration_id == 0x302][0]
+    assert bytes(rpdo2.data) == pdo.pack_rpdo2(0, 0)
