@@ -4,7 +4,8 @@
 controller:
   ros__parameters:
     linkage_config: ""               # "" = swingboard_dynamics defaults (= config/linkage.yaml)
-    mode: ff_pid                     # ff_pid | pid_only | ff_only
+    mode: ff_pid                     # ff_pid | pid_only | ff_only: the host law when the drive is in CST
+    outer_correction: false          # drive in CSP/CSV: keep the host PID as an outer correction (true) or send the feed-forward alone
     # PID designed for a 3 Hz closed-loop bandwidth with critical damping at the board neutral,
     # I_eq = 0.191 kg m^2 (head load, rotor reflected): Kp = I w^2, Kd = 2 I w, Ki = Kp w / 10;
     # kept below the ~4.5 Hz structural mode the paper reports. The feed-forward does the tracking.

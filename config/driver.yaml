@@ -35,6 +35,17 @@ driver:
     stale_fault_cycles: 20       # the simulated bed (lockstep) uses the bed's value too
     enable_timeout: 1.0          # s
     quick_stop_deceleration: 4.0 # rad/s^2 at the crank
+    drive_mode: cst              # csp (the drive closes position + velocity loops; the node default) | cst (host FF+PID, the paper's scheme) | csv. The shipped bed stays on cst until the system session test is shown to pass in csp (docs/driver.md)
+    position_loop_gain: 20.0     # 1/s, the drive's position loop (0x60FB:1)
+    velocity_loop_gain: 15.0     # N*m/(rad/s) at the crank, the drive's velocity loop (0x60F9:1 at the motor = / gear_ratio^2)
+    velocity_loop_integral_time: 0.05  # s (0x60F9:2)
+    following_error_window: 0.1  # rad at the crank, the drive's own window in CSP (0x6065)
+    following_error_timeout: 0.02 # s (0x6066)
+    position_limit_min: 0.0      # rad at the crank, software position limits 0x607D (min >= max = off)
+    position_limit_max: 0.0
+    board_limit_flexion_deg: 0.0   # 0x607D from the board envelope (session range + margin) on the current stroke; 0 = off
+    board_limit_extension_deg: 0.0 #   (off here: a full-swing session rotates the crank)
+    command_hold_time: 0.5       # s, CSP: hold the last target through a late host, then the brake
     command_timeout: 0.02        # s
     safety_timeout: 0.1          # s
     setpoint_timeout: 0.05       # s

@@ -44,8 +44,11 @@ EVENT_REPEAT_TIME = 2.0                  # s, shortest interval between two even
 PARAMETERS = [
     ParameterSpec("linkage_config", "", "path to the linkage design YAML; empty = swingboard_dynamics' "
                   "shipped defaults (= config/linkage.yaml)", read_only=True),
-    ParameterSpec("mode", "ff_pid", "control law: ff_pid (feed-forward + PID), pid_only, ff_only; "
-                  "changes are blended over transition_time", choices=MODES),
+    ParameterSpec("mode", "ff_pid", "control law when the host closes the loop (drive in CST): ff_pid "
+                  "(feed-forward + PID), pid_only, ff_only; changes are blended over transition_time", choices=MODES),
+    ParameterSpec("outer_correction", False, "drive in CSP/CSV (it closes the position/velocity loops): true = "
+                  "the host PID of `mode` stays on as an outer correction added to the torque feed-forward, "
+                  "false = the command is the model's torque feed-forward alone"),
     ParameterSpec("proportional_gain", 68.0, "N*m/rad at the crank on the crank angle error", 0.0, 1e4),
     ParameterSpec("integral_gain", 128.0, "N*m/(rad*s) at the crank on the integrated angle error", 0.0, 1e5),
     ParameterSpec("derivative_gain", 7.2, "N*m*s/rad at the crank on the velocity error", 0.0, 1e3),
@@ -169,6 +172,7 @@ class ControllerNode(Node):
         self._last_sequence = None
         self._last_board = None          # (stamp s, received)
         self._drive_applying = False
+        self._target = (math.nan, 0.0)   # (crank angle target, velocity feed-forward) of the command
         self._reason_key = None
         self._reason_reported = {}       # zero-torque cause -> time of its last event
         # Lockstep (simulated time): the command answering board state k is computed with the
@@ -214,7 +218,8 @@ class ControllerNode(Node):
             identification=parts["identification"], interaction=parts["interaction"],
             adaptation_enabled=values["adaptation_enabled"],
             adaptation_period=values["load_estimate_period"],
-            interaction_source=values["interaction_torque_source"])
+            interaction_source=values["interaction_torque_source"],
+            outer_correction=values["outer_correction"])
 
     # ----- parameters -----
     def _validate_parameters(self, parameters) -> SetParametersResult:
@@ -260,7 +265,7 @@ class ControllerNode(Node):
         controller = self._controller
         controller.law.set_settings(parts["settings"])
         controller.law.set_gains(parts["gains"])          # bumpless: blended over transition_time
-        controller.law.set_mode(self._values["mode"])
+        controller.configure_modes(host_mode=self._values["mode"], outer_correction=self._values["outer_correction"])
         controller.detector.set_settings(parts["interaction"])
         controller.interaction_source = self._values["interaction_torque_source"]
         if parts["identification"] != controller.identifier.settings:
@@ -360,14 +365,18 @@ class ControllerNode(Node):
         # (the clock message of the step may be taken after the board state).
         now = max(self._now(), stamp) if self._lockstep else self._now()
         monotonic = now
+        if self._controller.configure_modes(drive_mode=msg.drive_mode):
+            self._event(f"controller: drive in mode {msg.drive_mode}: control law {self._controller.law.mode}")
         reason = self._inhibit_reason(now, monotonic)
         setpoint = self._setpoint[0] if self._setpoint else None
+        self._target = (math.nan, 0.0)
         if reason:
             result = self._controller.inhibit(reason)
         elif msg.drive_state != BoardState.DRIVE_OPERATION_ENABLED:
             # Safety is fine but the drive is not enabled yet: command the holding torque, so the
             # command the driver applies when it releases the brake already carries the board.
             result = self._controller.standby(msg.crank_angle)
+            self._target = (msg.crank_angle, 0.0)
         else:
             # Where torque starts on enable: the torque the drive applies, or, when it applies none
             # (brake holding, or zero torque after an inhibit), the model's holding torque, so the
@@ -378,6 +387,13 @@ class ControllerNode(Node):
                                  msg.measured_torque, applied)
             reference = self._reference(now, monotonic, msg)
             result = self._controller.step(reference, sample, now)
+            # The position target and velocity feed-forward of this host period (a drive in CSP
+            # closes its loops on them; in CST the driver uses the torque alone): the reference
+            # carried forward from its setpoint's stamp to this command's stamp (now).
+            lead = 0.0
+            if self._hold is None and setpoint is not None:
+                lead = min(max(now - stamp_seconds(setpoint.header.stamp), 0.0), self._values["setpoint_timeout"])
+            self._target = (reference.crank_angle + reference.crank_velocity * lead, reference.crank_velocity)
         self._drive_applying = (msg.drive_state == BoardState.DRIVE_OPERATION_ENABLED
                                 and msg.inhibit_flags == 0)
         if self._hold is not None:
@@ -415,6 +431,7 @@ class ControllerNode(Node):
             if age <= max_age:
                 return
             reason = f"board state stale: age {age * 1e3:.1f} ms > {max_age * 1e3:.1f} ms"
+        self._target = (math.nan, 0.0)
         self._publish(self._controller.inhibit(reason), 0.0)
 
     # ----- outputs -----
@@ -430,6 +447,8 @@ class ControllerNode(Node):
         command.feedback_torque = output.feedback_torque
         command.saturated = output.saturated
         command.torque_off = not output.torque_given
+        command.crank_angle_target, command.crank_velocity_feedforward = \
+            self._target if output.torque_given else (math.nan, 0.0)
         command.source = (f"controller/{mode}" if self._drive_applying else "controller/standby") \
             if output.torque_given else "controller/zero_torque"
         self._torque_pub.publish(command)

@@ -12,6 +12,13 @@ Per measured board state:
 3. The sample feeds the :class:`~swingboard_controller.load_identification.LoadIdentifier`, except
    while torque is off, the command is saturated, or the patient resists (resistance is not load).
 4. Every ``adaptation_period`` the estimate, if physical, becomes the feed-forward model.
+
+Where the loop is closed follows the drive's mode of operation (BoardState.drive_mode, CiA 402
+0x6061): in CST (10) the host law runs in its configured ``mode`` (normally ``ff_pid``, the
+paper's scheme); in CSP (8) and CSV (9) the drive closes the position/velocity loops on the
+reference, so the command is the torque feed-forward alone (law mode ``ff_only``) unless
+``outer_correction`` keeps the host PID as an outer correction on top of the drive's loops.
+Mode changes go through :meth:`ControlLaw.set_mode` (bumpless).
 """
 from __future__ import annotations
 
@@ -24,6 +31,7 @@ from .interaction import InteractionDetector, InteractionSettings, InteractionSt
 from .load_identification import IdentificationSettings, LoadEstimate, LoadIdentifier
 
 INTERACTION_SOURCES = ("measured", "commanded")
+DRIVE_MODE_CSP, DRIVE_MODE_CSV, DRIVE_MODE_CST = 8, 9, 10     # CiA 402 0x6061 (= BoardState.DRIVE_MODE_*)
 
 
 class BoardSample(NamedTuple):
@@ -81,7 +89,8 @@ class ModelBasedController:
     def __init__(self, dynamics, load: PatientLoad, gains: PidGains, settings: ControlSettings,
                  mode: str = "ff_pid", identification: IdentificationSettings | None = None,
                  interaction: InteractionSettings | None = None, adaptation_enabled: bool = False,
-                 adaptation_period: float = 0.1, interaction_source: str = "measured"):
+                 adaptation_period: float = 0.1, interaction_source: str = "measured",
+                 outer_correction: bool = False):
         if interaction_source not in INTERACTION_SOURCES:
             raise ValueError(f"interaction_source {interaction_source!r} is not one of "
                              f"{', '.join(INTERACTION_SOURCES)}")
@@ -98,6 +107,34 @@ class ModelBasedController:
         self.interaction_source = interaction_source
         self.model_load = load
         self._last_adaptation = None
+        self.host_mode = mode                      # the law's mode when the host closes the loop (CST)
+        self.outer_correction = outer_correction
+        self.drive_mode = DRIVE_MODE_CST
+
+    def law_mode(self, drive_mode: int | None = None) -> str:
+        """The law mode for ``drive_mode`` (default: the last one seen)."""
+        drive_mode = self.drive_mode if drive_mode is None else drive_mode
+        if drive_mode in (DRIVE_MODE_CSP, DRIVE_MODE_CSV) and not self.outer_correction:
+            return "ff_only"
+        return self.host_mode
+
+    def configure_modes(self, host_mode: str | None = None, outer_correction: bool | None = None,
+                        drive_mode: int | None = None) -> bool:
+        """Set the host law mode, the outer-correction switch and/or the drive's mode of operation;
+        the law follows bumplessly. True when the law's mode changed. A drive mode other than
+        CSP/CSV (0 = not reported yet, or CST) counts as CST: the host then closes the loop."""
+        if host_mode is not None:
+            self.law._check_mode(host_mode)
+            self.host_mode = host_mode
+        if outer_correction is not None:
+            self.outer_correction = outer_correction
+        if drive_mode is not None:
+            self.drive_mode = drive_mode if drive_mode in (DRIVE_MODE_CSP, DRIVE_MODE_CSV) else DRIVE_MODE_CST
+        wanted = self.law_mode()
+        if wanted == self.law.mode:
+            return False
+        self.law.set_mode(wanted)
+        return True
 
     def set_load(self, load: PatientLoad) -> None:
         """A new nominal load (other patient or profile): the estimate restarts from it."""

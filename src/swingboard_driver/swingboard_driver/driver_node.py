@@ -28,9 +28,9 @@ from swingboard_msgs.srv import InjectFault
 
 from . import fault_injection
 from .backends import BACKENDS, BackendError, BackendOptions, dynamics_plant_factory, open_stack
-from .board import board_kinematics
+from .board import board_kinematics, crank_limits_for_board_envelope
 from .can_link import LinkError, LinkSettings
-from .cia402 import DriveState
+from .cia402 import MODES_BY_NAME, DriveState
 from .command_gate import CommandGate, GateSettings
 from .cyclic import CyclicRunner, LockstepRunner
 from .lockstep import StepInputs
@@ -94,6 +94,28 @@ SPECS = [
     ParameterSpec("stale_fault_cycles", 20, "cycles without TPDOs before the stale-feedback fault", 1, 1000),
     ParameterSpec("enable_timeout", 1.0, "s, bound of the walk to Operation enabled", 0.05, 30.0),
     ParameterSpec("quick_stop_deceleration", 4.0, "rad/s^2 at the crank, quick stop ramp (0x6085)", 0.1, 1000.0),
+    ParameterSpec("drive_mode", "csp", "CiA 402 mode of operation (0x6060): csp = the drive closes position and "
+                  "velocity loops on the controller's target + feed-forward, cst = the host closes every loop "
+                  "(torque only), csv = the drive closes the velocity loop", choices=tuple(MODES_BY_NAME)),
+    ParameterSpec("position_loop_gain", 20.0, "1/s, the drive's position loop in CSP (0x60FB:1)", 0.0, 1000.0),
+    ParameterSpec("velocity_loop_gain", 15.0, "N*m/(rad/s) at the crank, the drive's velocity loop in CSP/CSV "
+                  "and quick stop (0x60F9:1, written at the motor: / gear_ratio^2)", 0.0, 1000.0),
+    ParameterSpec("velocity_loop_integral_time", 0.05, "s, integral time of that loop (0x60F9:2; 0 = none)",
+                  0.0, 10.0),
+    ParameterSpec("following_error_window", 0.1, "rad at the crank, the drive's own following error window in "
+                  "CSP (0x6065; 0 = off)", 0.0, 6.3),
+    ParameterSpec("following_error_timeout", 0.02, "s, time beyond that window before the drive faults (0x6066)",
+                  0.0, 60.0),
+    ParameterSpec("position_limit_min", 0.0, "rad at the crank, the drive's software position limit (0x607D:1); "
+                  "min >= max = no limits", -1000.0, 1000.0),
+    ParameterSpec("position_limit_max", 0.0, "rad at the crank, software position limit (0x607D:2)",
+                  -1000.0, 1000.0),
+    ParameterSpec("board_limit_flexion_deg", 0.0, "deg, the drive's software position limits from the board "
+                  "envelope: the crank arc of the current stroke where the board stays below this flexion "
+                  "(session range + margin; 0 = use position_limit_min/max)", 0.0, 90.0),
+    ParameterSpec("board_limit_extension_deg", 0.0, "deg, ... and above minus this extension", 0.0, 90.0),
+    ParameterSpec("command_hold_time", 0.5, "s, CSP: the drive holds the last target this long when the "
+                  "TorqueCommand goes stale (a late host), then the brake; 0 = the brake at once", 0.0, 5.0),
     ParameterSpec("command_timeout", 0.02, "s, a TorqueCommand older than this gives zero torque", 0.001, 1.0),
     ParameterSpec("safety_timeout", 0.1, "s, a SafetyStatus older than this (or not advancing) = no torque",
                   0.005, 5.0),
@@ -192,9 +214,9 @@ class DriverNode(LifecycleNode):
             if problem:
                 raise ValueError(problem)
             scaling = DriveScaling(v["encoder_increments_per_rev"], v["gear_ratio"], v["rated_torque"])
-            settings = link_settings(v, scaling)
             make_plant = dynamics_plant_factory(v["linkage_config"], v["patient_load_mass"],
                                                 v["patient_load_distance"])
+            settings = link_settings(v, scaling, make_plant.dynamics.linkage)
             self._linkage = make_plant.dynamics.linkage
             options = BackendOptions(v["backend"], v["can_interface"], v["can_channel"], v["can_bitrate"],
                                      v["allow_sim_fallback"], v["eds_file"] or installed_eds(),
@@ -219,7 +241,8 @@ class DriverNode(LifecycleNode):
             self._release()
             return TransitionCallbackReturn.FAILURE
         self._gate = CommandGate(GateSettings(v["command_timeout"], v["safety_timeout"], v["setpoint_timeout"]))
-        self._master = DriveMaster(self._stack.link, scaling, supervision(v), v["cycle_period"])
+        self._master = DriveMaster(self._stack.link, scaling, supervision(v), v["cycle_period"],
+                                   mode=settings.mode)
         self._lockstep = self._sim_time and self._stack.simulated
         self._activated = False
         self._start_cycle()
@@ -366,7 +389,8 @@ class DriverNode(LifecycleNode):
             self._taken[topic] = message
             stamp = _seconds(message.header.stamp)
             if topic == names.TORQUE_COMMAND:
-                self._gate.update_command(message.torque, now, stamp, message.torque_off)
+                self._gate.update_command(message.torque, now, stamp, message.torque_off,
+                                          message.crank_angle_target, message.crank_velocity_feedforward)
             elif topic == names.SAFETY_STATUS:
                 self._gate.update_safety(message.level, message.stop_category, message.sequence, now, stamp)
             else:
@@ -452,6 +476,8 @@ class DriverNode(LifecycleNode):
         msg.last_emcy_code = output.last_emcy_code
         msg.inhibit_flags = output.inhibit_flags
         msg.simulated = self._stack.simulated
+        msg.drive_mode = output.mode_display
+        msg.crank_angle_target = output.target_crank_angle
         self._board_publisher.publish(msg)
         self._cycle_count += 1
         if self._cycle_count % self.values["joint_state_decimation"] == 0:
@@ -479,7 +505,8 @@ class DriverNode(LifecycleNode):
         # A NaN torque zeroes torque (command_gate).
         if self._gate is None or self._lockstep_input(names.TORQUE_COMMAND, msg, True):
             return
-        self._gate.update_command(msg.torque, time.monotonic(), _seconds(msg.header.stamp), msg.torque_off)
+        self._gate.update_command(msg.torque, time.monotonic(), _seconds(msg.header.stamp), msg.torque_off,
+                                  msg.crank_angle_target, msg.crank_velocity_feedforward)
 
     def _on_safety_status(self, msg: SafetyStatus):
         if not self._safety_auth.accept_safety(msg):      # forged or replayed: not from our monitor
@@ -723,14 +750,30 @@ def candump_path(v: dict) -> str:
     return os.path.realpath(os.path.join(v["run_directory"] or os.getcwd(), v["candump_log"]))
 
 
-def link_settings(v: dict, scaling: DriveScaling) -> LinkSettings:
+def position_limits(v: dict, linkage):
+    """0x607D from the parameters: from the board envelope (a callable of the crank angle at
+    configure), else the explicit crank limits, else None (off)."""
+    if v["board_limit_flexion_deg"] > 0.0 and v["board_limit_extension_deg"] > 0.0:
+        flexion, extension = math.radians(v["board_limit_flexion_deg"]), math.radians(v["board_limit_extension_deg"])
+        return lambda crank_angle: crank_limits_for_board_envelope(linkage, crank_angle, flexion, extension)
+    if v["position_limit_min"] < v["position_limit_max"]:
+        return (v["position_limit_min"], v["position_limit_max"])
+    return None
+
+
+def link_settings(v: dict, scaling: DriveScaling, linkage=None) -> LinkSettings:
     return LinkSettings(drive_node_id=v["drive_node_id"], master_node_id=v["master_node_id"],
                         cycle_period=v["cycle_period"], drive_heartbeat_period=v["drive_heartbeat_period"],
                         master_heartbeat_period=v["master_heartbeat_period"],
                         heartbeat_timeout_factor=v["heartbeat_timeout_factor"], rpdo_deadline=v["rpdo_deadline"],
                         max_torque_per_mille=round(v["max_torque"] / scaling.crank_torque_per_mille),
                         quick_stop_deceleration=v["quick_stop_deceleration"],
-                        max_crank_speed_rpm=v["over_speed"] * 60.0 / (2.0 * math.pi))
+                        max_crank_speed_rpm=v["over_speed"] * 60.0 / (2.0 * math.pi),
+                        mode=MODES_BY_NAME[v["drive_mode"]], position_gain=v["position_loop_gain"],
+                        velocity_gain=v["velocity_loop_gain"], velocity_integral_time=v["velocity_loop_integral_time"],
+                        following_error_window=v["following_error_window"],
+                        following_error_timeout=v["following_error_timeout"],
+                        position_limits=position_limits(v, linkage))
 
 
 def supervision(v: dict) -> Supervision:
@@ -738,7 +781,8 @@ def supervision(v: dict) -> Supervision:
                        following_window=v["following_window"], following_time=v["following_time"],
                        stale_hold_cycles=v["stale_hold_cycles"], stale_fault_cycles=v["stale_fault_cycles"],
                        enable_timeout=v["enable_timeout"],
-                       heartbeat_timeout=v["drive_heartbeat_period"] * v["heartbeat_timeout_factor"])
+                       heartbeat_timeout=v["drive_heartbeat_period"] * v["heartbeat_timeout_factor"],
+                       command_hold_time=v["command_hold_time"])
 
 
 def _seconds(stamp) -> float:

@@ -52,3 +52,12 @@ uint32 INHIBIT_TORQUE_OFF = 8     # the controller gives no torque: power stage 
 uint32 inhibit_flags
 
 bool simulated                     # true when the data come from a simulated drive or plant
+
+# The drive's mode of operation in effect (CiA 402 0x6061) and the position target the driver
+# sent it this cycle (CSP: interpolated from the last TorqueCommand; NaN when none is sent).
+uint8 DRIVE_MODE_NONE = 0
+uint8 DRIVE_MODE_CSP = 8          # cyclic synchronous position: the drive closes position + velocity loops
+uint8 DRIVE_MODE_CSV = 9          # cyclic synchronous velocity
+uint8 DRIVE_MODE_CST = 10         # cyclic synchronous torque: the host closes the loops
+uint8 drive_mode
+float64 crank_angle_target         # rad
