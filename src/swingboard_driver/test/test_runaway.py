@@ -1,9 +1,9 @@
 """The drive's limits as the last line: a runaway host (a controller replaced by one commanding a
 wrong torque or a wrong target) ends with the board inside the session's envelope plus a stated
 margin, stopped by the drive's own limits (0x607D from the board envelope, 0x6080, 0x6072), in
-CSP and in CST. The real master over the plant backend and over sim_can, SYNC by SYNC."""
+CSP and in CST. The real master over the plant backend and over sim_can, SYNC by SYNC (sim_can
+stepped in lockstep, as the driver node runs it on simulated time: the outcome is exact)."""
 import math
-import time
 
 import pytest
 
@@ -57,6 +57,7 @@ def runaway(backend, mode, wrong):
                              PERIOD, mode=mode)
         master.request("enable")
         drive = stack.emulator.model if stack.emulator else stack.link.model
+        stack.begin_lockstep(0.0)                 # sim_can: the master's cycle steps the drive
         output = None
         for k in range(3000):
             t = k * PERIOD
@@ -64,10 +65,7 @@ def runaway(backend, mode, wrong):
                                 stop_category=None, target_crank_angle=q0, command_serial=0) \
                 if output is None or t < 0.2 else wrong(t, output, k)
             output = master.cycle(t, inputs)
-            if stack.emulator:
-                deadline = time.monotonic() + 1.0
-                while stack.link._fresh is None and time.monotonic() < deadline:
-                    time.sleep(0.0001)
+            stack.after_cycle(t)
             boards.append(linkage.board_angle(drive.crank_angle))
         return boards, master, drive
     finally:
