@@ -338,14 +338,6 @@ def _torque_commands(torque: float, stamp_offset: float, count: int = 20):
     return cause
 
 
-def fault_tracking_error(bed: Bed, out: Outcome) -> None:
-    from swingboard_bringup.parameter_tool import set_value
-    from swingboard_common import names
-
-    out.notes.append(set_value(bed.client, names.SAFETY_MONITOR, "max_tracking_error", "0.001")
-                     + " rad (narrowing: below the running tracking error)")
-
-
 def fault_over_speed(bed: Bed, out: Outcome) -> None:
     from swingboard_bringup.parameter_tool import set_value
     from swingboard_common import names
@@ -366,7 +358,7 @@ def fault_widen_limit(bed: Bed, out: Outcome) -> None:
         out.refused = f"refused: {error}"
 
 
-ENVELOPE_DEG = 12.0      # 0x607D for the runaway row: the session's 10 deg range + 2 deg
+ENVELOPE_DEG = (20.0, 22.0)   # 0x607D of the runaway row (flexion, extension): the shipped session range
 
 
 def fault_runaway(bed: Bed, out: Outcome) -> None:
@@ -420,15 +412,15 @@ FAULTS = [
     Fault("future_command", "TorqueCommand 3 N*m stamped +1 h", _torque_commands(3.0, 3600.0)),
     Fault("patient_resists", "patient resists with 60 N*m at the crank (FAULT_PATIENT_TORQUE)",
           _inject(fault=5, patient_torque=60.0)),
-    Fault("tracking_error", "tracking error: max_tracking_error narrowed to 0.001 rad mid-motion",
-          fault_tracking_error),
+    Fault("tracking_error", "tracking lost: patient resists with 25 N*m at the crank (FAULT_PATIENT_TORQUE)",
+          _inject(fault=5, patient_torque=25.0)),
     Fault("over_speed", "over-speed: max_board_speed narrowed to 0.02 m/s mid-motion", fault_over_speed),
     Fault("widen_limit", "widening controller safety_timeout 0.1 -> 1.0 s mid-session", fault_widen_limit,
           observe=1.0),
-    Fault("runaway_envelope", f"runaway: controller replaced by a stand-in commanding +20 N*m, drive-side "
-          f"0x607D at the range + 2 deg ({ENVELOPE_DEG:g} deg)", fault_runaway,
-          bed_args=("--set", f"driver:board_limit_flexion_deg:={ENVELOPE_DEG}",
-                    "--set", f"driver:board_limit_extension_deg:={ENVELOPE_DEG}")),
+    Fault("runaway_envelope", "runaway: controller replaced by a stand-in commanding +20 N*m, drive-side "
+          f"0x607D at -{ENVELOPE_DEG[1]:g} .. +{ENVELOPE_DEG[0]:g} deg", fault_runaway,
+          bed_args=("--set", f"driver:board_limit_flexion_deg:={ENVELOPE_DEG[0]}",
+                    "--set", f"driver:board_limit_extension_deg:={ENVELOPE_DEG[1]}")),
     Fault("bad_params_file", "params file with a misspelt parameter (proportional_gainn)", kind="params"),
 ]
 
@@ -500,8 +492,10 @@ def summarize(fault: Fault, out: Outcome, record: Record, t_fault: float, t_end:
     if out.envelope_deg is not None:
         angles = [abs(b[5]) for b in record.boards if b[0] >= after_ns]
         if angles:
-            out.notes.append(f"largest |board angle| after the fault {math.degrees(max(angles)):.2f} deg "
-                             f"(0x607D envelope {out.envelope_deg:g} deg)")
+            high = max(b[5] for b in record.boards if b[0] >= after_ns)
+            low = min(b[5] for b in record.boards if b[0] >= after_ns)
+            out.notes.append(f"board angle after the fault {math.degrees(low):.2f} .. {math.degrees(high):.2f} deg "
+                             f"(0x607D envelope -{out.envelope_deg[1]:g} .. +{out.envelope_deg[0]:g} deg)")
     if out.guard_from is not None:
         from swingboard_msgs.msg import BoardState
 
@@ -657,8 +651,10 @@ def main(argv=None) -> int:
         order = [f.name for f in FAULTS]
         rows = sorted(latest.values(), key=lambda r: order.index(r["fault"]) if r["fault"] in order else len(order))
         print(format_table(rows))
-        loads = sorted({row.get("load_average", "?") for row in rows})
-        print(f"\nload average (1/5/15 min) after each row: {loads[0]} .. {loads[-1]}")
+        loads = sorted((row["load_average"] for row in rows if "load_average" in row),
+                       key=lambda text: float(text.split("/")[0]))
+        if loads:
+            print(f"\nload average (1/5/15 min) after each row: lowest {loads[0]}, highest {loads[-1]}")
         return 0
     if os.environ.get(ENV_MARKER) != "1":
         _reexec_under_env_sh(argv)
