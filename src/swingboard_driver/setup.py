@@ -11,6 +11,7 @@ setup(
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/eds', ['eds/swingboard_drive.eds']),
         ('share/' + package_name + '/config', ['config/driver.yaml']),
+        ('share/' + package_name + '/drives', ['drives/swingboard_emulated.yaml', 'drives/vendor_mrpm.yaml']),
     ],
     install_requires=['setuptools'],
     zip_safe=True,

@@ -9,6 +9,11 @@ Conventions
   motor); the torque at the crank is the motor torque times the gear ratio (reducer losses are
   part of the plant's friction model, not of this conversion).
 * Positive values drive the crank counter-clockwise (swingboard_dynamics' convention).
+* A drive description (``drive_description.py``) may give other units: velocity 0x606C and
+  acceleration 0x6085 in units of their own (e.g. 0.001 rpm, rpm/s), position in units other than
+  the encoder's, a crank zero (the position value at crank angle 0) and a reversed torque sign (a
+  motor mounted the other way round; 0x607E reverses position and velocity on the drive, never the
+  torque). :func:`scaling_from_factor_group` derives them from the drive's factor group.
 """
 from __future__ import annotations
 
@@ -31,11 +36,27 @@ class DriveScaling:
         Motor revolutions per crank revolution (0x6091:1 / 0x6091:2), e.g. 10.
     rated_torque : float
         Motor rated torque (0x6076), N*m at the motor.
+    position_units_per_crank_rev : float or None
+        Units of 0x6064/0x607A per crank revolution; None = encoder increments
+        (``encoder_increments_per_rev * gear_ratio``).
+    velocity_units_per_crank_rev_s : float or None
+        Units of 0x606C/0x60FF/0x60B1 per crank revolution per second; None = position units/s.
+    acceleration_units_per_crank_rev_s2 : float or None
+        Units of 0x6085 per crank revolution per s^2; None = position units/s^2.
+    position_zero : int
+        Position value (drive units) at crank angle 0 (crank zero of an absolute encoder).
+    torque_sign : int
+        +1, or -1 when positive drive torque turns the crank clockwise (motor mounted reversed).
     """
 
     encoder_increments_per_rev: int
     gear_ratio: float
     rated_torque: float
+    position_units_per_crank_rev: float | None = None
+    velocity_units_per_crank_rev_s: float | None = None
+    acceleration_units_per_crank_rev_s2: float | None = None
+    position_zero: int = 0
+    torque_sign: int = 1
 
     def __post_init__(self):
         if self.encoder_increments_per_rev <= 0:
@@ -44,32 +65,58 @@ class DriveScaling:
             raise ValueError(f"gear_ratio must be > 0, got {self.gear_ratio}")
         if not self.rated_torque > 0:
             raise ValueError(f"rated_torque must be > 0 N*m, got {self.rated_torque}")
+        for name in ("position_units_per_crank_rev", "velocity_units_per_crank_rev_s",
+                     "acceleration_units_per_crank_rev_s2"):
+            value = getattr(self, name)
+            if value is not None and not value > 0:
+                raise ValueError(f"{name} must be > 0, got {value}")
+        if self.torque_sign not in (1, -1):
+            raise ValueError(f"torque_sign must be 1 or -1, got {self.torque_sign}")
 
     @property
     def increments_per_crank_rad(self) -> float:
-        """Encoder increments per radian of crank rotation."""
-        return self.encoder_increments_per_rev * self.gear_ratio / (2.0 * math.pi)
+        """Position units (encoder increments unless described otherwise) per crank radian."""
+        per_rev = self.position_units_per_crank_rev or self.encoder_increments_per_rev * self.gear_ratio
+        return per_rev / (2.0 * math.pi)
+
+    @property
+    def velocity_units_per_crank_rad_s(self) -> float:
+        """Velocity units (0x606C) per rad/s at the crank."""
+        if self.velocity_units_per_crank_rev_s is None:
+            return self.increments_per_crank_rad
+        return self.velocity_units_per_crank_rev_s / (2.0 * math.pi)
+
+    @property
+    def acceleration_units_per_crank_rad_s2(self) -> float:
+        """Acceleration units (0x6085) per rad/s^2 at the crank."""
+        if self.acceleration_units_per_crank_rev_s2 is None:
+            return self.increments_per_crank_rad
+        return self.acceleration_units_per_crank_rev_s2 / (2.0 * math.pi)
 
     def crank_angle(self, position_increments: int | float) -> float:
-        """Crank angle (rad) of an (unwrapped) position in increments."""
-        return position_increments / self.increments_per_crank_rad
+        """Crank angle (rad) of an (unwrapped) position in drive units (crank zero removed)."""
+        return (position_increments - self.position_zero) / self.increments_per_crank_rad
 
     def position_increments(self, crank_angle: float) -> float:
-        """Position (increments, unwrapped, not rounded) of a crank angle in rad."""
-        return crank_angle * self.increments_per_crank_rad
+        """Position (drive units, unwrapped, not rounded, crank zero added) of a crank angle in rad."""
+        return crank_angle * self.increments_per_crank_rad + self.position_zero
 
     def crank_velocity(self, velocity_increments_per_s: int | float) -> float:
-        """Crank velocity (rad/s) of a velocity in increments/s."""
-        return velocity_increments_per_s / self.increments_per_crank_rad
+        """Crank velocity (rad/s) of a velocity in drive units (0x606C)."""
+        return velocity_increments_per_s / self.velocity_units_per_crank_rad_s
 
     def velocity_increments(self, crank_velocity: float) -> float:
-        """Velocity (increments/s, not rounded) of a crank velocity in rad/s."""
-        return crank_velocity * self.increments_per_crank_rad
+        """Velocity (drive units of 0x606C, not rounded) of a crank velocity in rad/s."""
+        return crank_velocity * self.velocity_units_per_crank_rad_s
+
+    def crank_acceleration(self, acceleration_units: int | float) -> float:
+        """Crank acceleration (rad/s^2) of an acceleration in drive units (0x6085)."""
+        return acceleration_units / self.acceleration_units_per_crank_rad_s2
 
     @property
     def crank_torque_per_mille(self) -> float:
-        """N*m at the crank of one per mille of rated torque."""
-        return self.rated_torque * self.gear_ratio / 1000.0
+        """N*m at the crank of one per mille of rated torque (signed: ``torque_sign``)."""
+        return self.torque_sign * self.rated_torque * self.gear_ratio / 1000.0
 
     def crank_torque(self, torque_per_mille: int | float) -> float:
         """Torque at the crank (N*m) of a drive torque in per mille of rated torque."""
@@ -85,8 +132,8 @@ class DriveScaling:
         return crank_rpm * self.gear_ratio
 
     def crank_acceleration_to_increments(self, crank_acceleration: float) -> float:
-        """Acceleration in increments/s^2 (the unit of 0x6085) for rad/s^2 at the crank."""
-        return crank_acceleration * self.increments_per_crank_rad
+        """Acceleration in drive units of 0x6085 for rad/s^2 at the crank."""
+        return crank_acceleration * self.acceleration_units_per_crank_rad_s2
 
 
 class PositionUnwrapper:
@@ -122,3 +169,75 @@ class PositionUnwrapper:
 def wrap_int32(value: int) -> int:
     """An integer wrapped into the INT32 range (what the drive's 0x6064 register holds)."""
     return (value + (1 << 31)) % INT32_SPAN - (1 << 31)
+
+
+# -- the factor group (CiA 402: 0x608F, 0x6091, 0x60A8, 0x60A9, 0x60AA, 0x6076) ------------------
+# SI unit objects (UINT32): bits 24-31 the power of ten (signed), bits 16-23 the position unit,
+# bits 8-15 the time unit (0 for position). Position unit codes: increments, revolution, degree,
+# radian; time: second, minute.
+UNIT_INCREMENT, UNIT_REVOLUTION, UNIT_DEGREE, UNIT_RADIAN = 0xB5, 0xB4, 0x41, 0x10
+TIME_SECOND, TIME_MINUTE = 0x03, 0x47
+UNIT_NAMES = {UNIT_INCREMENT: "inc", UNIT_REVOLUTION: "rev", UNIT_DEGREE: "deg", UNIT_RADIAN: "rad"}
+TIME_NAMES = {TIME_SECOND: "s", TIME_MINUTE: "min"}
+_TIME_SECONDS = {TIME_SECOND: 1.0, TIME_MINUTE: 60.0}
+SI_UNIT_OBJECTS = {"position": 0x60A8, "velocity": 0x60A9, "acceleration": 0x60AA}
+
+
+class UnitsError(ValueError):
+    """A factor-group value this driver cannot use (names the object)."""
+
+
+def decode_si_unit(value: int) -> tuple[int, int, int]:
+    """(power of ten, position unit code, time unit code) of an SI unit object value."""
+    prefix = (value >> 24) & 0xFF
+    return (prefix - 256 if prefix >= 128 else prefix), (value >> 16) & 0xFF, (value >> 8) & 0xFF
+
+
+def describe_si_unit(value: int) -> str:
+    """Readable form of an SI unit object value, e.g. ``1e-3 rev/min``."""
+    prefix, unit, time_unit = decode_si_unit(value)
+    text = f"1e{prefix} " if prefix else ""
+    text += UNIT_NAMES.get(unit, f"unit 0x{unit:02X}")
+    if time_unit:
+        text += "/" + TIME_NAMES.get(time_unit, f"time 0x{time_unit:02X}")
+    return text
+
+
+def _units_per_crank_rev(value: int, index: int, increments_per_crank_rev: float, power: int) -> float:
+    """Drive units per crank revolution (per s^power) of an SI unit object (taken at the driving
+    shaft after the gear 0x6091, which is the crank)."""
+    prefix, unit, time_unit = decode_si_unit(value)
+    per_rev = {UNIT_INCREMENT: increments_per_crank_rev, UNIT_REVOLUTION: 1.0, UNIT_DEGREE: 360.0,
+               UNIT_RADIAN: 2.0 * math.pi}.get(unit)
+    if per_rev is None:
+        raise UnitsError(f"0x{index:04X}: unknown position unit code 0x{unit:02X} (value 0x{value:08X})")
+    if power:
+        if time_unit not in _TIME_SECONDS:
+            raise UnitsError(f"0x{index:04X}: unknown time unit code 0x{time_unit:02X} (value 0x{value:08X})")
+        per_rev *= _TIME_SECONDS[time_unit] ** power
+    return per_rev / 10.0 ** prefix
+
+
+def scaling_from_factor_group(read, position_zero: int = 0, torque_sign: int = 1) -> DriveScaling:
+    """The drive's units from its factor group.
+
+    Parameters
+    ----------
+    read : callable
+        ``read(index, subindex) -> int`` (an SDO upload) for 0x608F:1/2, 0x6091:1/2, 0x60A8,
+        0x60A9, 0x60AA and 0x6076 (mN*m).
+    position_zero, torque_sign
+        As in :class:`DriveScaling` (the description's crank zero and polarity).
+
+    Returns
+    -------
+    DriveScaling
+    """
+    increments = read(0x608F, 1) / read(0x608F, 2)
+    gear_ratio = read(0x6091, 1) / read(0x6091, 2)
+    per_rev = increments * gear_ratio
+    position = _units_per_crank_rev(read(0x60A8, 0), 0x60A8, per_rev, 0)
+    velocity = _units_per_crank_rev(read(0x60A9, 0), 0x60A9, per_rev, 1)
+    acceleration = _units_per_crank_rev(read(0x60AA, 0), 0x60AA, per_rev, 2)
+    return DriveScaling(round(increments), gear_ratio, read(0x6076, 0) / 1000.0, position, velocity,
+                        acceleration, position_zero, torque_sign)

@@ -1,0 +1,1 @@
+../../../config/drives/swingboard_emulated.yaml

@@ -1,0 +1,1 @@
+../../../config/drives/vendor_mrpm.yaml
