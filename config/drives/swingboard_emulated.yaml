@@ -7,8 +7,8 @@ drive:
   dcf: ../eds/swingboard_drive.eds        # EDS or DCF, relative to this file
   node_id: 2
   bitrate: 1000000
-  required_modes: [10]                    # checked against 0x6502 (bit n-1 = mode n): CST
-  interpolation_period: null              # s, 0x60C2 (null: not written)
+  required_modes: [10]                    # checked against 0x6502 (bit n-1 = mode n), with the driver's mode
+  interpolation_period: null              # s, 0x60C2: null = the SYNC period (cycle_period), written by the driver
   units:
     source: description                   # the factors below (factor_group: read them from the drive)
     encoder_increments_per_rev: 131072    # 0x608F, checked at configure
@@ -29,16 +29,23 @@ drive:
     - {index: 0x6072, value: max_torque}
     - {index: 0x6080, value: max_motor_speed}
     - {index: 0x6085, value: quick_stop_deceleration}
-    - {index: 0x6060, value: 10}          # cyclic synchronous torque
-  rpdo:
+  rpdo:                                   # one map for CSP, CSV and CST (driver parameter mode)
     1:
       enabled: true
       cob_id: auto                        # 0x200 + node id
       transmission: 1                     # synchronous, every SYNC
-      # event_timer: the driver's rpdo_deadline
+      # event_timer: the driver's rpdo_deadline (the drive's deadline on the controlword's PDO)
       mapping:
         - {index: 0x6040, sub_index: 0}   # controlword
-        - {index: 0x6071, sub_index: 0}   # target torque
+        - {index: 0x607A, sub_index: 0}   # target position (CSP)
+        - {index: 0x60B2, sub_index: 0}   # torque offset (feed-forward in CSP/CSV, additive in CST)
+    2:
+      enabled: true
+      cob_id: auto                        # 0x300 + node id
+      transmission: 1
+      mapping:
+        - {index: 0x60B1, sub_index: 0}   # velocity offset (feed-forward in CSP, the command in CSV)
+        - {index: 0x6071, sub_index: 0}   # target torque (CST)
   tpdo:
     1:
       enabled: true

@@ -37,7 +37,6 @@ drive:
     - {index: 0x6072, value: max_torque}
     - {index: 0x6080, value: max_motor_speed}
     - {index: 0x6085, value: quick_stop_deceleration}
-    - {index: 0x6060, value: 10}
   rpdo:
     1:
       enabled: true

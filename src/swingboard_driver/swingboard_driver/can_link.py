@@ -3,11 +3,14 @@
 
 Received frames are decoded in canopen's notifier thread into latest-value slots; the cyclic
 thread takes them once per cycle. A frame of the wrong length is counted as malformed and never
-used.
+used. What is configured and how the PDOs are laid out comes from the drive description
+(``drive_description.py``, applied by ``drive_config.py``). Bus error frames and the bus state
+(error passive, bus off) are reported as events.
 """
 from __future__ import annotations
 
 import collections
+import dataclasses
 import logging
 import math
 import threading
@@ -18,10 +21,12 @@ import can
 import canopen
 from canopen.sdo.exceptions import SdoError
 
-from . import pdo
-from .cia402 import MODE_CYCLIC_SYNCHRONOUS_TORQUE
+from . import drive_config, pdo
+from .cia402 import MODE_CYCLIC_SYNCHRONOUS_POSITION, MODE_CYCLIC_SYNCHRONOUS_TORQUE, MODE_CYCLIC_SYNCHRONOUS_VELOCITY
+from .drive_description import DriveDescription, load_description, resolve_description
 from .drive_model import FOLLOWING_ERROR_OFF
 from .pdo import NMT_OPERATIONAL
+from .pdo_layout import layouts
 from .realtime import make_current_thread_realtime
 from .sync_bus import drain, pause_notifier, resume_notifier
 from .units import DriveScaling
@@ -101,34 +106,106 @@ def drive_objects(settings: LinkSettings, scaling: DriveScaling,
 
 @dataclass
 class Feedback:
-    """One cycle's TPDOs (both answering the same SYNC)."""
+    """One cycle's TPDOs (all answering the same SYNC)."""
 
     tpdo1: pdo.Tpdo1
     tpdo2: pdo.Tpdo2
     received_at: float
 
 
+def feedback_of(values: dict, received_at: float) -> Feedback:
+    """The feedback the master reads, from the mapped objects of one SYNC's TPDOs."""
+    return Feedback(pdo.Tpdo1(values[(0x6041, 0)], values[(0x6064, 0)], values[(0x6077, 0)]),
+                    pdo.Tpdo2(values[(0x606C, 0)], values[(0x603F, 0)], values[(0x6061, 0)]), received_at)
+
+
+def derived_values(settings: LinkSettings, scaling: DriveScaling) -> dict:
+    """Raw values of the description's derived SDO values (``drive_description.DERIVED_VALUES``)."""
+    s = settings
+    consumer_ms = round(s.master_heartbeat_period * s.heartbeat_timeout_factor * 1000)
+    return {"sync_cob_id": pdo.SYNC_COB_ID, "sync_period": round(s.cycle_period * 1e6),
+            "heartbeat_producer": round(s.drive_heartbeat_period * 1000),
+            "heartbeat_consumer": s.master_node_id << 16 | consumer_ms,
+            "max_torque": abs(s.max_torque_per_mille),
+            "max_motor_speed": round(scaling.crank_rpm_to_motor_rpm(s.max_crank_speed_rpm)),
+            "quick_stop_deceleration": round(scaling.crank_acceleration_to_increments(s.quick_stop_deceleration))}
+
+
+def default_description(eds_path: str, node_id: int, scaling: DriveScaling | None = None) -> DriveDescription:
+    """The shipped default description with this EDS, node id and (when given) the units of
+    ``scaling`` as the expected ones (callers that give no description)."""
+    description = load_description(resolve_description(""), node_id=node_id, eds_path=eds_path or None)
+    if scaling is None:
+        return description
+    units = dataclasses.replace(description.units, encoder_increments_per_rev=scaling.encoder_increments_per_rev,
+                                gear_ratio=scaling.gear_ratio, rated_torque=scaling.rated_torque)
+    return dataclasses.replace(description, units=units)
+
+
+# SocketCAN error frame classes (linux/can/error.h): arbitration id bits, controller status in data[1].
+CAN_ERR_CRTL, CAN_ERR_BUSOFF, CAN_ERR_RESTARTED = 0x04, 0x40, 0x100
+CAN_ERR_CRTL_PASSIVE = 0x10 | 0x20          # RX / TX error passive
+CAN_ERR_CRTL_WARNING = 0x04 | 0x08          # RX / TX error warning
+CAN_ERR_CRTL_ACTIVE = 0x40                  # back to error active
+
+
+def decode_error_frame(arbitration_id: int, data: bytes) -> tuple[str, str]:
+    """(bus state, text) of a CAN error frame: state "bus_off", "error_passive", "warning",
+    "active" or "error" (another error class: bit, stuff, ACK...)."""
+    status = data[1] if len(data) > 1 else 0
+    if arbitration_id & CAN_ERR_BUSOFF:
+        return "bus_off", "bus off (error frame)"
+    if arbitration_id & CAN_ERR_RESTARTED:
+        return "active", "controller restarted after bus off"
+    if arbitration_id & CAN_ERR_CRTL:
+        if status & CAN_ERR_CRTL_PASSIVE:
+            return "error_passive", f"controller error passive (status 0x{status:02X})"
+        if status & CAN_ERR_CRTL_WARNING:
+            return "warning", f"controller error warning (status 0x{status:02X})"
+        if status & CAN_ERR_CRTL_ACTIVE:
+            return "active", "controller error active again"
+    return "error", f"error frame 0x{arbitration_id:X} data {bytes(data).hex()}"
+
+
+class _BusErrorListener(can.Listener):
+    """Error frames on the bus (canopen's own listener drops them) into the link's events."""
+
+    def __init__(self, link):
+        self.link = link
+
+    def on_message_received(self, msg):
+        if msg.is_error_frame:
+            self.link._on_error_frame(msg)
+
+    def on_error(self, exc):
+        self.link._events.append(("bus", "error", f"receive failed: {exc}"))
+
+
 class CanOpenLink:
-    """CANopen master side of one drive on a python-can bus."""
+    """CANopen master side of one drive on a python-can bus, configured from a drive description."""
 
     simulated = False
 
     def __init__(self, bus: can.BusABC, eds_path: str, settings: LinkSettings, scaling: DriveScaling,
-                 realtime_priority: int = 0, realtime_cpu: int = -1):
+                 realtime_priority: int = 0, realtime_cpu: int = -1, description: DriveDescription | None = None):
         self.realtime_priority = realtime_priority
         self.realtime_cpu = realtime_cpu
         self.bus = bus
-        self.eds_path = eds_path
+        self.description = description or default_description(eds_path, settings.drive_node_id, scaling)
+        self.eds_path = self.description.eds_path
         self.settings = settings
         self.scaling = scaling
+        self.configure_warnings: list[str] = []
+        self.bus_state = "active"
+        self._bus_state_checked = -math.inf
         self.network = canopen.Network(bus)
-        self.node = canopen.RemoteNode(settings.drive_node_id, eds_path)
+        self.network.listeners.append(_BusErrorListener(self))
+        self.node = canopen.RemoteNode(settings.drive_node_id, self.eds_path)
         self.network.add_node(self.node)
         self.node.sdo.RESPONSE_TIMEOUT = settings.sdo_timeout
         self.heartbeat_enabled = True         # fault injection: False = the master's heartbeat stops
         self._lock = threading.Lock()
-        self._tpdo1: pdo.Tpdo1 | None = None
-        self._tpdo2: pdo.Tpdo2 | None = None
+        self._partial: dict = {}                 # COB-ID -> values of this SYNC's TPDOs so far
         self._fresh: Feedback | None = None
         self._events: collections.deque = collections.deque(maxlen=100)
         self._bootup = threading.Event()
@@ -140,8 +217,11 @@ class CanOpenLink:
         self.frames_received = 0
         self.bits = 0
         node_id = settings.drive_node_id
-        self._handlers = {pdo.TPDO1_BASE + node_id: self._on_tpdo1, pdo.TPDO2_BASE + node_id: self._on_tpdo2,
-                          pdo.EMCY_BASE + node_id: self._on_emcy, pdo.HEARTBEAT_BASE + node_id: self._on_heartbeat}
+        self.rpdo_layouts = layouts(self.description.rpdo, "RPDO")
+        self.tpdo_layouts = layouts(self.description.tpdo, "TPDO")
+        self._handlers = {pdo.EMCY_BASE + node_id: self._on_emcy, pdo.HEARTBEAT_BASE + node_id: self._on_heartbeat}
+        for layout in self.tpdo_layouts:
+            self._handlers[layout.cob_id] = self._tpdo_handler(layout)
 
     # -- bring-up ---------------------------------------------------------------------------
     def open(self):
@@ -165,6 +245,10 @@ class CanOpenLink:
             self.node.nmt.send_command(0x01)                 # start: operational
             self._wait_operational()
             self._events.clear()                             # the reset's own boot-up is no fault
+        except drive_config.ConfigureError as error:
+            raise LinkError(f"configuring drive {self.settings.drive_node_id} from "
+                            f"{self.description.path}: {error}; the drive stays pre-operational and "
+                            "disabled") from error
         except (SdoError, can.CanError) as error:
             raise LinkError(f"configuring drive {self.settings.drive_node_id}: {error}") from error
 
@@ -176,51 +260,34 @@ class CanOpenLink:
                             f"{self.settings.bootup_timeout} s after NMT reset")
 
     def _check_identity(self):
-        device_type = self.node.sdo[0x1000].raw
+        device_type = drive_config.read(self.node, 0x1000, 0, "device type")
         if device_type & 0xFFFF != 402:
             raise LinkError(f"drive {self.settings.drive_node_id} is not a CiA 402 device (0x1000 = 0x{device_type:08X})")
-        increments = self.node.sdo[0x608F][1].raw / self.node.sdo[0x608F][2].raw
-        ratio = self.node.sdo[0x6091][1].raw / self.node.sdo[0x6091][2].raw
-        rated = self.node.sdo[0x6076].raw / 1000.0
-        expected = (self.scaling.encoder_increments_per_rev, self.scaling.gear_ratio, self.scaling.rated_torque)
-        if abs(increments - expected[0]) > 1e-9 or abs(ratio - expected[1]) > 1e-9 or abs(rated - expected[2]) > 1e-9:
-            raise LinkError(f"drive units differ from the parameters: drive has {increments:g} increments/rev, "
-                            f"gear ratio {ratio:g}, rated torque {rated:g} N*m; parameters say "
-                            f"{expected[0]:g}, {expected[1]:g}, {expected[2]:g}")
+        drive_config.check_modes(self.node, self.description, (self.settings.mode,))
+        drive_config.check_mode_mapping(self.description, self.settings.mode)
+        self.scaling = drive_config.read_units(self.node, self.description)
 
     def _configure_objects(self):
-        s, sdo = self.settings, self.node.sdo
-        consumer_ms = round(s.master_heartbeat_period * s.heartbeat_timeout_factor * 1000)
-        sdo[0x1005].raw = pdo.SYNC_COB_ID
-        sdo[0x1006].raw = round(s.cycle_period * 1e6)
-        sdo[0x1017].raw = round(s.drive_heartbeat_period * 1000)
-        sdo[0x1016][1].raw = s.master_node_id << 16 | consumer_ms
-        sdo[0x6007].raw = 1                                  # fault when the master's heartbeat is lost
-        sdo[0x605A].raw = 2                                  # quick stop: ramp, then switch on disabled
-        sdo[0x605C].raw = 0                                  # disable operation: at once (Cat 0)
-        crank_angle = self.scaling.crank_angle(sdo[0x6064].raw) if callable(s.position_limits) else None
-        for index, subindex, value in drive_objects(s, self.scaling, crank_angle):
-            (sdo[index][subindex] if subindex else sdo[index]).raw = value
+        """The description's SDO writes (read back), then the drive-law objects the driver derives
+        from its parameters (:func:`drive_objects`, those the description does not write itself),
+        then the polarity 0x607E."""
+        s = self.settings
+        crank_angle = None
+        if callable(s.position_limits):
+            crank_angle = self.scaling.crank_angle(drive_config.read(self.node, 0x6064, 0, "position actual value"))
+        described = {(w.index, w.subindex) for w in self.description.sdo}
+        cyclic_loops = s.mode in (MODE_CYCLIC_SYNCHRONOUS_POSITION, MODE_CYCLIC_SYNCHRONOUS_VELOCITY)
+        extra = [(index, subindex, value, index in (0x6060, 0x6072) or cyclic_loops, "")
+                 for index, subindex, value in drive_objects(s, self.scaling, crank_angle)
+                 if (index, subindex) not in described]
+        warnings = drive_config.write_objects(self.node, self.description, derived_values(s, self.scaling), extra)
+        warnings += drive_config.write_polarity(self.node, self.description)
+        for text in warnings:
+            logger.warning("drive %d: %s", s.drive_node_id, text)
+        self.configure_warnings = warnings
 
     def _configure_pdos(self):
-        self.node.rpdo.read()
-        self.node.tpdo.read()
-        for maps, layout, number in ((self.node.rpdo, pdo.RPDO1_MAP, 1), (self.node.rpdo, pdo.RPDO2_MAP, 2),
-                                     (self.node.tpdo, pdo.TPDO1_MAP, 1), (self.node.tpdo, pdo.TPDO2_MAP, 2)):
-            pdo_map = maps[number]
-            pdo_map.clear()
-            for index, subindex, _ in layout:
-                pdo_map.add_variable(index, subindex)
-            pdo_map.trans_type = 1                           # synchronous, every SYNC
-            if maps is self.node.rpdo and number == 1:      # the deadline watches the controlword's PDO
-                pdo_map.event_timer = round(self.settings.rpdo_deadline * 1000)
-            pdo_map.enabled = True
-            pdo_map.save()
-        # Decoding is ours (struct, length-checked): drop canopen's own PDO subscriptions.
-        for maps in (self.node.rpdo, self.node.tpdo):
-            for pdo_map in maps.map.values():
-                if pdo_map.cob_id in self.network.subscribers and pdo_map.on_message in self.network.subscribers[pdo_map.cob_id]:
-                    self.network.unsubscribe(pdo_map.cob_id, pdo_map.on_message)
+        drive_config.configure_pdos(self.node, self.network, self.description, self.settings.rpdo_deadline)
 
     def _wait_operational(self):
         deadline = time.monotonic() + max(3 * self.settings.drive_heartbeat_period, 0.5)
@@ -256,15 +323,16 @@ class CanOpenLink:
 
     # -- cyclic -----------------------------------------------------------------------------
     def exchange(self, controlword: int, command: pdo.RxCommand | int, now: float):
-        """Send RPDO1, RPDO2, then SYNC (and the master's heartbeat when due). ``command`` is the
-        cycle's :class:`~swingboard_driver.pdo.RxCommand` (an int: a CST target torque, per mille).
-        Raises can.CanError."""
+        """Send the description's RPDOs, then SYNC (and the master's heartbeat when due). ``command``
+        is the cycle's :class:`~swingboard_driver.pdo.RxCommand` (an int: a CST target torque, per
+        mille); an object the RPDOs do not map is not sent. Raises can.CanError."""
         s = self.settings
         if not isinstance(command, pdo.RxCommand):
             command = pdo.RxCommand(target_torque=command)
-        self._send(pdo.RPDO1_BASE + s.drive_node_id,
-                   pdo.pack_rpdo1(controlword, command.target_position, command.torque_offset))
-        self._send(pdo.RPDO2_BASE + s.drive_node_id, pdo.pack_rpdo2(command.velocity_offset, command.target_torque))
+        values = {(0x6040, 0): controlword, (0x607A, 0): command.target_position, (0x60B1, 0): command.velocity_offset,
+                  (0x60B2, 0): command.torque_offset, (0x6071, 0): command.target_torque}
+        for layout in self.rpdo_layouts:
+            self._send(layout.cob_id, layout.pack(values))
         self._send(pdo.SYNC_COB_ID, b"")
         if self.heartbeat_enabled and now - self._last_master_heartbeat >= s.master_heartbeat_period:
             self._last_master_heartbeat = now
@@ -277,11 +345,37 @@ class CanOpenLink:
         return fresh
 
     def take_events(self) -> list:
-        """Drained ("emcy", code, register) and ("malformed", text) events."""
+        """Drained ("emcy", code, register), ("malformed", text), ("bootup",) and ("bus", state, text)
+        events (bus state from error frames, and from the interface's own state where it has one)."""
+        self._poll_bus_state()
         events = []
         while self._events:
             events.append(self._events.popleft())
         return events
+
+    def _poll_bus_state(self):
+        now = time.monotonic()
+        if now - self._bus_state_checked < 0.1:              # at most 10 reads a second
+            return
+        self._bus_state_checked = now
+        try:
+            state = self.bus.state
+        except (NotImplementedError, AttributeError, can.CanError):
+            return
+        name = {can.BusState.ACTIVE: "active", can.BusState.PASSIVE: "error_passive",
+                can.BusState.ERROR: "bus_off"}.get(state)
+        if name and name != self.bus_state:
+            self._set_bus_state(name, f"interface reports bus state {state.name}")
+
+    def _set_bus_state(self, state: str, text: str):
+        if state in ("active", "warning", "error_passive", "bus_off"):
+            self.bus_state = state
+        self._events.append(("bus", state, text))
+
+    def _on_error_frame(self, msg):
+        self._count(msg.data)
+        state, text = decode_error_frame(msg.arbitration_id, bytes(msg.data))
+        self._set_bus_state(state, text)
 
     def drive_heartbeat_age(self, now: float) -> float:
         return float("inf") if self.drive_heartbeat_at is None else now - self.drive_heartbeat_at
@@ -297,27 +391,27 @@ class CanOpenLink:
         self.frames_received += 1
         self.bits += pdo.frame_bits(len(data))
 
-    def _on_tpdo1(self, can_id, data, timestamp):
-        self._count(data)
-        try:
-            value = pdo.unpack_tpdo1(bytes(data))
-        except pdo.FrameError as error:
-            self._events.append(("malformed", str(error)))
-            return
-        with self._lock:
-            self._tpdo1, self._tpdo2 = value, None
+    def _tpdo_handler(self, layout):
+        count = len(self.tpdo_layouts)
 
-    def _on_tpdo2(self, can_id, data, timestamp):
-        self._count(data)
-        try:
-            value = pdo.unpack_tpdo2(bytes(data))
-        except pdo.FrameError as error:
-            self._events.append(("malformed", str(error)))
-            return
-        with self._lock:
-            if self._tpdo1 is not None:                      # TPDO2 completes the pair of this SYNC
-                self._fresh = Feedback(self._tpdo1, value, self._time())
-                self._tpdo1 = None
+        def on_tpdo(can_id, data, timestamp):
+            self._count(data)
+            try:
+                values = layout.unpack(bytes(data))
+            except pdo.FrameError as error:
+                self._events.append(("malformed", str(error)))
+                return
+            with self._lock:
+                if can_id in self._partial:                  # a new SYNC began before the set completed
+                    self._partial.clear()
+                self._partial[can_id] = values
+                if len(self._partial) == count:              # every TPDO of this SYNC is in
+                    merged = {}
+                    for part in self._partial.values():
+                        merged.update(part)
+                    self._partial.clear()
+                    self._fresh = feedback_of(merged, self._time())
+        return on_tpdo
 
     def _on_emcy(self, can_id, data, timestamp):
         self._count(data)

@@ -55,7 +55,7 @@ def test_drive_with_other_units_is_refused(make_plant):
     options = BackendOptions(backend="sim_can", eds_path=_eds())
     stack = open_stack(options, SETTINGS, DriveScaling(4096, 10.0, 1.27), make_plant)
     try:
-        with pytest.raises(LinkError, match="drive units differ"):
+        with pytest.raises(LinkError, match=r"0x608F \(position encoder resolution\) reports 131072"):
             stack.link.configure()
     finally:
         stack.close()
