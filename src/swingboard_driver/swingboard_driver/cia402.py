@@ -3,9 +3,15 @@ step toward a target state, and the drive-side transitions (used by the emulated
 
 Statusword masks are canopen's ``profiles.p402.State402.SW_MASK``. Unlike
 ``BaseNode402.state = ...`` (which blocks for up to ~0.8 s), :class:`PowerStateMachine.step`
-returns one controlword per cycle and never waits. The halt bit (8) is never set: in the bed's
-cyclic synchronous modes (CSP, CSV, CST) halting is a quick stop, and setting it during a mode
-change is a known source of unexpected motion.
+returns one controlword per cycle and never waits. The halt bit (8) is set only in Operation
+enabled, toward :attr:`Target.HALT` (the drive stops on its 0x605D ramp and holds with the power
+stage on), never during a mode change, where it is a known source of unexpected motion (the bed's cyclic
+synchronous modes are CSP, CSV and CST).
+
+A fault reset is sent only from Fault (CiA 402 transition 15): while the drive is in Fault
+reaction active the master waits, at most ``fault_reaction_timeout`` s, then reports the reset
+as failed (:attr:`PowerStateMachine.reset_outcome`). The machine takes ``now`` (s) and keeps no
+clock of its own.
 """
 from __future__ import annotations
 
@@ -49,6 +55,7 @@ SW_VOLTAGE_ENABLED = 1 << 4
 SW_WARNING = 1 << 7
 SW_REMOTE = 1 << 9
 SW_TARGET_REACHED = 1 << 10
+SW_INTERNAL_LIMIT = 1 << 11        # internal limit active (e.g. torque limited by 0x6072, speed by 0x6080)
 SW_FOLLOWS_COMMAND = 1 << 12       # cyclic modes: the drive follows the command value
 
 # Controlword commands (bit 7 = fault reset).
@@ -79,8 +86,10 @@ def state_from_statusword(statusword: int) -> DriveState:
     return DriveState.UNKNOWN
 
 
-def statusword_for(state: DriveState, follows_command: bool = False) -> int:
-    """The statusword a drive reports in ``state`` (remote bit set, bit 12 in cyclic operation)."""
+def statusword_for(state: DriveState, follows_command: bool = False, warning: bool = False,
+                   target_reached: bool = False, internal_limit: bool = False) -> int:
+    """The statusword a drive reports in ``state`` (remote bit set, bit 12 in cyclic operation,
+    bit 7 warning, bit 10 target reached (halt: standstill), bit 11 internal limit active)."""
     base = {
         DriveState.NOT_READY_TO_SWITCH_ON: 0x00,
         DriveState.SWITCH_ON_DISABLED: 0x40,
@@ -93,6 +102,12 @@ def statusword_for(state: DriveState, follows_command: bool = False) -> int:
     }[state]
     if follows_command and state == DriveState.OPERATION_ENABLED:
         base |= SW_FOLLOWS_COMMAND
+    if warning:
+        base |= SW_WARNING
+    if target_reached:
+        base |= SW_TARGET_REACHED
+    if internal_limit:
+        base |= SW_INTERNAL_LIMIT
     return base | SW_REMOTE
 
 
@@ -102,7 +117,8 @@ class Target(enum.Enum):
     SWITCH_ON_DISABLED = "switch_on_disabled"   # power stage off, voltage off (brake holds)
     SWITCHED_ON = "switched_on"                 # power stage off, ready to enable at once (brake holds)
     OPERATION_ENABLED = "operation_enabled"     # torque follows the target torque
-    QUICK_STOP = "quick_stop"                   # ramp to standstill (0x6085), then switch on disabled
+    QUICK_STOP = "quick_stop"                   # ramp to standstill (0x6085), then as 0x605A says
+    HALT = "halt"                               # Operation enabled with bit 8: stop on 0x605D, hold powered
 
 
 # Controlword to move one step from a state toward a target.
@@ -125,38 +141,85 @@ _STEP = {
         DriveState.OPERATION_ENABLED: CW_QUICK_STOP,
         DriveState.QUICK_STOP_ACTIVE: CW_QUICK_STOP,
     },
+    # Halt acts only in Operation enabled; elsewhere the power stage stays as it is (off).
+    Target.HALT: {
+        DriveState.SWITCH_ON_DISABLED: CW_SHUTDOWN,
+        DriveState.READY_TO_SWITCH_ON: CW_SWITCH_ON,
+        DriveState.SWITCHED_ON: CW_SWITCH_ON,
+        DriveState.OPERATION_ENABLED: CW_ENABLE_OPERATION | CW_HALT,
+        DriveState.QUICK_STOP_ACTIVE: CW_QUICK_STOP,
+    },
 }
+
+
+class ResetOutcome(enum.Enum):
+    """How the last fault reset ended."""
+
+    PENDING = "pending"             # waiting for Fault (out of Fault reaction active), or pulsing
+    SENT = "sent"                   # the rising edge of bit 7 was sent from Fault
+    NOTHING_TO_RESET = "nothing"    # the drive was not in Fault (nor Fault reaction active)
+    TIMEOUT = "timeout"             # still in Fault reaction active after fault_reaction_timeout
 
 
 class PowerStateMachine:
     """Master side: one controlword per cycle toward a target state, never blocking.
 
-    A fault reset is a rising edge of controlword bit 7: after :meth:`request_fault_reset`, the
-    next cycles send bit 7 low once, then high for ``reset_pulse_cycles``, then low again.
+    A fault reset is a rising edge of controlword bit 7, sent from Fault only: after
+    :meth:`request_fault_reset` the machine waits while the drive is in Fault reaction active (at
+    most ``fault_reaction_timeout`` s), then sends bit 7 low once and high for
+    ``reset_pulse_time`` s (at least one cycle), then low again.
+
+    Parameters
+    ----------
+    reset_pulse_time : float
+        s, how long bit 7 is held high.
+    fault_reaction_timeout : float
+        s, how long a reset waits for the drive to leave Fault reaction active.
     """
 
-    def __init__(self, reset_pulse_cycles: int = 5):
-        self.reset_pulse_cycles = reset_pulse_cycles
-        self._reset_phase: int | None = None
+    def __init__(self, reset_pulse_time: float = 0.005, fault_reaction_timeout: float = 1.0):
+        self.reset_pulse_time = reset_pulse_time
+        self.fault_reaction_timeout = fault_reaction_timeout
+        self._reset: dict | None = None
+        self.reset_outcome: ResetOutcome | None = None
 
-    def request_fault_reset(self):
-        """Start a fault-reset pulse (acts only while the drive is in Fault)."""
-        self._reset_phase = 0
+    def request_fault_reset(self, now: float = 0.0):
+        """Start a fault reset at ``now`` (s); it acts once the drive is in Fault."""
+        self._reset = dict(requested=now, phase="wait", high_since=None)
+        self.reset_outcome = ResetOutcome.PENDING
 
     @property
     def fault_reset_pending(self) -> bool:
-        return self._reset_phase is not None
+        return self._reset is not None
 
-    def step(self, state: DriveState, target: Target) -> int:
-        """The controlword for this cycle, given the drive's reported state and the target."""
-        if self._reset_phase is not None:
-            phase = self._reset_phase
-            if phase == 0 and state not in (DriveState.FAULT, DriveState.FAULT_REACTION_ACTIVE):
-                self._reset_phase = None           # nothing to reset
-            else:
-                self._reset_phase = phase + 1 if phase < self.reset_pulse_cycles else None
-                return CW_FAULT_RESET if phase > 0 else CW_DISABLE_VOLTAGE
+    def step(self, state: DriveState, target: Target, now: float = 0.0) -> int:
+        """The controlword for this cycle, given the drive's reported state, the target and ``now`` (s)."""
+        if self._reset is not None:
+            word = self._reset_step(state, now)
+            if word is not None:
+                return word
         return _STEP.get(target, {}).get(state, CW_DISABLE_VOLTAGE)
+
+    def _reset_step(self, state: DriveState, now: float) -> int | None:
+        reset = self._reset
+        if reset["phase"] == "wait":
+            if state == DriveState.FAULT_REACTION_ACTIVE:
+                if now - reset["requested"] > self.fault_reaction_timeout:
+                    self._reset, self.reset_outcome = None, ResetOutcome.TIMEOUT
+                    return None
+                return CW_DISABLE_VOLTAGE          # the drive ignores the controlword there
+            if state != DriveState.FAULT:
+                self._reset, self.reset_outcome = None, ResetOutcome.NOTHING_TO_RESET
+                return None
+            reset["phase"] = "low"
+            return CW_DISABLE_VOLTAGE              # bit 7 low first: the next word is an edge
+        if reset["phase"] == "low":
+            reset["phase"], reset["high_since"] = "high", now
+            return CW_FAULT_RESET
+        if now - reset["high_since"] < self.reset_pulse_time and state == DriveState.FAULT:
+            return CW_FAULT_RESET
+        self._reset, self.reset_outcome = None, ResetOutcome.SENT
+        return CW_DISABLE_VOLTAGE
 
 
 def drive_transition(state: DriveState, controlword: int, previous_controlword: int,
@@ -196,3 +259,48 @@ def drive_transition(state: DriveState, controlword: int, previous_controlword: 
     if state == DriveState.OPERATION_ENABLED:
         return DriveState.SWITCHED_ON if switch_on else state
     return state
+
+
+# -- EMCY classification (CiA 301 error register 0x1001, CiA 402 statusword bits 3 and 7) --------
+SW_FAULT = 1 << 3
+
+
+class EmcyClass(enum.Enum):
+    """What an EMCY means for the master."""
+
+    RESET = "reset"            # error code 0x0000: an error was reset (no error)
+    WARNING = "warning"        # reported, not latched: the drive keeps operating
+    FAULT = "fault"            # the drive is in Fault (reaction active): latched
+    UNDECIDED = "undecided"    # error register set but the statusword does not say fault (yet)
+
+
+def classify_emcy(code: int, register: int, statusword: int | None) -> EmcyClass:
+    """Class of an EMCY from its error register and the drive's statusword.
+
+    Parameters
+    ----------
+    code : int
+        EMCY error code (0x603F).
+    register : int
+        The error register (0x1001) sent with it; 0 = no error present.
+    statusword : int or None
+        The statusword sampled after the EMCY (None: none yet).
+
+    Returns
+    -------
+    EmcyClass
+        RESET for code 0; WARNING when the register is 0, or the statusword shows no fault but
+        the warning bit 7; FAULT when the statusword has the fault bit 3; UNDECIDED otherwise
+        (the master waits for the next statusword, and latches when none decides in time).
+    """
+    if code == 0:
+        return EmcyClass.RESET
+    if register == 0:
+        return EmcyClass.WARNING
+    if statusword is None:
+        return EmcyClass.UNDECIDED
+    if statusword & SW_FAULT:
+        return EmcyClass.FAULT
+    if statusword & SW_WARNING:
+        return EmcyClass.WARNING
+    return EmcyClass.UNDECIDED

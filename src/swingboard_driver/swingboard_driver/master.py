@@ -23,10 +23,19 @@ every command):
 While the drive is not enabled the target position is the actual one, so enabling is bumpless. Requests from other
 threads (enable, halt, recover) are queued and answered through futures. Every fault latches
 with its code and text; the reaction (zero torque with the power stage off, or a quick stop)
-follows at once; only :meth:`request_recover` clears it, and only once its cause is gone.
+follows at once; only a recover request clears it, and only once its cause is gone.
+
+CiA 402 conformance (issue 14): a recover is judged over ``recover_window`` s (a cause that goes
+within it does not refuse it); a drive in Fault is reset from Fault only (Fault reaction active is
+waited out, at most ``fault_reaction_timeout`` s) and the recover answers once the drive has left
+Fault, or refuses after ``reset_check_time`` s. An EMCY is a fault only when the drive says so
+(error register set and statusword fault bit, or no statusword deciding within
+``emcy_decision_time`` s; torque is held at zero meanwhile); a warning is reported, not latched.
+Bus error frames and the bus state are reported; bus off latches BUS_ERROR.
 """
 from __future__ import annotations
 
+import collections
 import concurrent.futures
 import enum
 import math
@@ -36,7 +45,7 @@ from dataclasses import dataclass, field, replace
 import can
 
 from .cia402 import (MODE_CYCLIC_SYNCHRONOUS_POSITION, MODE_CYCLIC_SYNCHRONOUS_TORQUE, MODE_NAMES, DriveState,
-                     PowerStateMachine, Target, state_from_statusword)
+                     EmcyClass, PowerStateMachine, ResetOutcome, Target, classify_emcy, state_from_statusword)
 from .faults import (EMCY_HEARTBEAT, EMCY_RPDO_TIMEOUT, EMCY_SYNC_LOST, Fault, FaultLatch, Reaction,
                      describe_emcy)
 from .pdo import NMT_OPERATIONAL, RxCommand
@@ -46,6 +55,7 @@ INHIBIT_COMMAND_STALE = 1
 INHIBIT_SAFETY_NOT_OK = 2
 INHIBIT_NOT_ENABLED = 4
 INHIBIT_TORQUE_OFF = 8
+INHIBIT_EMCY_UNDECIDED = 16      # an EMCY with its error register set, not yet judged fault or warning
 
 POWERED = (DriveState.OPERATION_ENABLED, DriveState.QUICK_STOP_ACTIVE)
 # A cycle later than this many periods (0.1 s at 1 kHz) means this master itself was not scheduled
@@ -86,6 +96,15 @@ class Supervision:
     command_hold_time : float
         s, CSP only: how long the drive holds the last target after the command went stale
         (0 = the brake at once, as in CST).
+    fault_reaction_timeout : float
+        s a fault reset waits for the drive to leave Fault reaction active.
+    reset_check_time : float
+        s after the fault reset during which the drive must leave Fault.
+    recover_window : float
+        s over which a recover request is judged: refused only if a cause stays present that long.
+    emcy_decision_time : float
+        s an EMCY with its error register set waits for a statusword saying fault or warning;
+        then it is a fault.
     """
 
     max_torque: float = 34.0
@@ -99,6 +118,10 @@ class Supervision:
     heartbeat_timeout: float = 0.15
     acceleration_cutoff: float = 30.0
     command_hold_time: float = 0.0
+    fault_reaction_timeout: float = 1.0
+    reset_check_time: float = 0.1
+    recover_window: float = 0.1
+    emcy_decision_time: float = 0.01
 
 
 @dataclass
@@ -165,7 +188,7 @@ class DriveMaster:
         self.faults = FaultLatch()
         self.events: queue.SimpleQueue = queue.SimpleQueue()   # (text) for logs / /swingboard/events
         self.intent = Intent.DISABLED
-        self._psm = PowerStateMachine()
+        self._psm = PowerStateMachine(fault_reaction_timeout=supervision.fault_reaction_timeout)
         self._requests: queue.SimpleQueue = queue.SimpleQueue()
         self._unwrapper = PositionUnwrapper()
         self._state = DriveState.UNKNOWN
@@ -191,7 +214,11 @@ class DriveMaster:
         self._following_error = 0.0
         self._enable_started: float | None = None
         self._waiting_for_mode = False
-        self._reset_check_cycle: int | None = None
+        self._pending_emcy: list = []          # [code, register, received at, feedback count then]
+        self._feedback_count = 0
+        self._recover: dict | None = None      # the recover request being judged / waiting for the reset
+        self.warnings: collections.deque = collections.deque(maxlen=50)   # (now, text) reported, not latched
+        self.bus_state = "active"
         self._last_cycle: float | None = None
         self._resumed_at = 0.0
         self.last_output: CycleOutput | None = None
@@ -221,12 +248,18 @@ class DriveMaster:
         self._supervise(now, inputs)
         while not self._requests.empty():
             request = self._requests.get_nowait()
-            request.future.set_result(self._handle(request.kind, now))
+            if request.kind == "recover":
+                self._start_recover(request, now)
+            else:
+                request.future.set_result(self._handle(request.kind, now))
+        self._step_recover(now)
         self._waiting_for_mode = False
         target = self._target(inputs, now)
         self._track_enable(now, target)
-        controlword = self._psm.step(self._state, target)
+        controlword = self._psm.step(self._state, target, now)
         inhibit = inputs.inhibit_flags
+        if self._pending_emcy:
+            inhibit |= INHIBIT_EMCY_UNDECIDED
         enabled = self._state == DriveState.OPERATION_ENABLED and target == Target.OPERATION_ENABLED
         if not enabled:
             inhibit |= INHIBIT_NOT_ENABLED
@@ -302,7 +335,9 @@ class DriveMaster:
     def _read(self, now: float):
         for event in self.link.take_events():
             if event[0] == "emcy":
-                self._on_emcy(event[1], event[2], now)
+                self._pending_emcy.append([event[1], event[2], now, self._feedback_count])
+            elif event[0] == "bus":
+                self._on_bus_state(event[1], event[2], now)
             elif event[0] == "malformed":
                 self._latch(Fault.BUS_ERROR, event[1], now)
             elif event[0] == "bootup":
@@ -311,6 +346,7 @@ class DriveMaster:
         if feedback is None:
             if self._cycles > 1:
                 self._stale_cycles += 1
+            self._decide_emcys(now)
             return
         self._stale_cycles = 0
         tpdo1, tpdo2 = feedback.tpdo1, feedback.tpdo2
@@ -328,6 +364,41 @@ class DriveMaster:
         self._crank_angle = self.scaling.crank_angle(self._position)
         self._measured_torque = self.scaling.crank_torque(tpdo1.torque)
         self._has_feedback = True
+        self._decide_emcys(now)
+        self._feedback_count += 1
+
+    def _decide_emcys(self, now: float):
+        """Judge the waiting EMCYs by the statusword sampled after them (see :func:`classify_emcy`)."""
+        waiting = []
+        for entry in self._pending_emcy:
+            code, register, received, count = entry
+            statusword = self._statusword if self._feedback_count > count else None
+            kind = classify_emcy(code, register, statusword)
+            if kind == EmcyClass.UNDECIDED and now - received >= self.supervision.emcy_decision_time:
+                kind = EmcyClass.FAULT                     # nothing said warning in time: a fault
+            if kind == EmcyClass.FAULT:
+                self._on_emcy(code, register, now)
+            elif kind == EmcyClass.WARNING:
+                self._on_warning(code, register, now)
+            elif kind == EmcyClass.UNDECIDED:
+                waiting.append(entry)
+        self._pending_emcy = waiting
+
+    def _on_warning(self, code: int, register: int, now: float):
+        self._last_emcy = code
+        text = (f"EMCY 0x{code:04X} ({describe_emcy(code)}), error register 0x{register:02X}: "
+                "a warning, the drive keeps operating")
+        self.warnings.append((now, text))
+        self.events.put(f"driver warning: {text}")
+
+    def _on_bus_state(self, state: str, text: str, now: float):
+        previous, self.bus_state = self.bus_state, state if state != "error" else self.bus_state
+        if state == "bus_off":
+            self._last_send_error_cycle = self._cycles
+            self._latch(Fault.BUS_ERROR, f"CAN bus off ({text})", now)
+        elif state != previous or state == "error":
+            self.warnings.append((now, f"CAN bus: {text}"))
+            self.events.put(f"driver bus: {text}")
 
     def _on_emcy(self, code: int, register: int, now: float):
         self._last_emcy = code
@@ -351,10 +422,9 @@ class DriveMaster:
         elif self.link.drive_nmt_state != NMT_OPERATIONAL:
             self._latch(Fault.DRIVE_HEARTBEAT_LOST, f"drive heartbeat reports NMT state {self.link.drive_nmt_state}, "
                         "not OPERATIONAL", now)
-        if self._reset_check_cycle is not None and self._cycles >= self._reset_check_cycle:
-            self._reset_check_cycle = None
+        resetting = self._recover is not None and self._recover["phase"] == "reset"
         if (self._state in (DriveState.FAULT, DriveState.FAULT_REACTION_ACTIVE) and self._stale_cycles == 0
-                and not self._psm.fault_reset_pending and self._reset_check_cycle is None):
+                and not self._psm.fault_reset_pending and not resetting):
             self._latch(Fault.DRIVE_FAULT, f"drive in {self._state.name} (0x603F = 0x{self._error_code:04X}, "
                         f"{describe_emcy(self._error_code)})", now)
         if self._stale_cycles or not self._has_feedback:
@@ -399,6 +469,8 @@ class DriveMaster:
         if fault == Fault.BUS_ERROR and self._last_send_error_cycle is not None \
                 and self._cycles - self._last_send_error_cycle < 10:
             return "sending on the bus still fails"
+        if fault == Fault.BUS_ERROR and self.bus_state == "bus_off":
+            return "the CAN bus is off"
         if fault == Fault.STALE_FEEDBACK and self._stale_cycles > 0:
             return "TPDOs still missing"
         if fault == Fault.OVER_SPEED and abs(self._crank_velocity) > s.over_speed:
@@ -420,22 +492,69 @@ class DriveMaster:
         if kind in ("disable", "halt"):
             self.intent = Intent.STOPPING if self._state in POWERED else Intent.DISABLED
             return True, "quick stop, then disabled" if self.intent == Intent.STOPPING else "disabled"
-        if kind == "recover":
-            causes = [f"{fault.name.lower()}: {cause}" for fault in list(self.faults.active)
-                      if (cause := self._cause_present(fault, now))]
-            if causes:
-                return False, "cause still present: " + "; ".join(causes)
-            cleared = ", ".join(fault.name.lower() for fault in self.faults.active) or "nothing"
-            for fault in list(self.faults.active):
-                self.faults.clear(fault, now)
-            self._last_emcy = 0
-            self.intent = Intent.DISABLED                     # never re-enable by itself
-            if self._state in (DriveState.FAULT, DriveState.FAULT_REACTION_ACTIVE):
-                self._psm.request_fault_reset()
-                self._reset_check_cycle = self._cycles + self._psm.reset_pulse_cycles + 5
-            self.events.put(f"driver recovered (cleared {cleared})")
-            return True, f"cleared {cleared}; drive disabled, call enable to give torque"
         return False, f"unknown request {kind!r}"
+
+    # -- recover: judged over a window, then the drive's fault reset from Fault ----------------------
+    def _causes(self, now: float) -> list[str]:
+        return [f"{fault.name.lower()}: {cause}" for fault in list(self.faults.active)
+                if (cause := self._cause_present(fault, now))]
+
+    def _start_recover(self, request: _Request, now: float):
+        if self._recover is not None:                     # one at a time: the new one answers with the old
+            self._recover["futures"].append(request.future)
+            return
+        self._recover = dict(futures=[request.future], since=now, phase="judge")
+        self.intent = Intent.DISABLED                     # never re-enable by itself
+
+    def _answer_recover(self, result: tuple[bool, str]):
+        for future in self._recover["futures"]:
+            future.set_result(result)
+        self._recover = None
+
+    def _step_recover(self, now: float):
+        recover = self._recover
+        if recover is None:
+            return
+        s = self.supervision
+        if recover["phase"] == "judge":
+            causes = self._causes(now)
+            if self._stale_cycles and self._state in (DriveState.FAULT, DriveState.FAULT_REACTION_ACTIVE):
+                causes.append("no fresh statusword from the drive in Fault")
+            if causes:
+                if now - recover["since"] >= s.recover_window:
+                    self._answer_recover((False, "cause still present: " + "; ".join(causes)))
+                return
+            if self._state in (DriveState.FAULT, DriveState.FAULT_REACTION_ACTIVE) and self._stale_cycles == 0:
+                self._psm.request_fault_reset(now)
+                recover.update(phase="reset", since=now)
+                return
+            self._clear_all(now)
+            return
+        outcome = self._psm.reset_outcome
+        if self._psm.fault_reset_pending:
+            return
+        if outcome == ResetOutcome.TIMEOUT:
+            self._latch(Fault.DRIVE_FAULT, f"drive still in Fault reaction active {s.fault_reaction_timeout:.3f} s "
+                        "after the recover: no fault reset sent", now)
+            self._answer_recover((False, f"the drive stayed in Fault reaction active for "
+                                         f"{s.fault_reaction_timeout:.3f} s (fault_reaction_timeout)"))
+            return
+        if recover.get("sent_at") is None:
+            recover["sent_at"] = now
+        if self._state not in (DriveState.FAULT, DriveState.FAULT_REACTION_ACTIVE):
+            self._clear_all(now)
+        elif now - recover["sent_at"] > s.reset_check_time:
+            self._answer_recover((False, f"the drive stays in Fault {s.reset_check_time:.3f} s after the fault "
+                                         f"reset (0x603F = 0x{self._error_code:04X}, {describe_emcy(self._error_code)})"))
+
+    def _clear_all(self, now: float):
+        cleared = ", ".join(fault.name.lower() for fault in self.faults.active) or "nothing"
+        for fault in list(self.faults.active):
+            self.faults.clear(fault, now)
+        self._last_emcy = 0
+        self.intent = Intent.DISABLED
+        self.events.put(f"driver recovered (cleared {cleared})")
+        self._answer_recover((True, f"cleared {cleared}; drive disabled, call enable to give torque"))
 
     def _target(self, inputs: CycleInput, now: float) -> Target:
         powered = self._state in POWERED

@@ -59,7 +59,7 @@ def test_disable_operation_and_quick_stop():
 
 
 def test_fault_reset_is_a_rising_edge_of_bit_7():
-    psm = PowerStateMachine(reset_pulse_cycles=3)
+    psm = PowerStateMachine(reset_pulse_time=0.003)
     visited, words = run(DriveState.FAULT, Target.SWITCH_ON_DISABLED, cycles=3, psm=psm)
     assert visited == [DriveState.FAULT] * 4                    # no reset requested: stays
     assert not any(word & CW_FAULT_RESET for word in words)

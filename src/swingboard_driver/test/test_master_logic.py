@@ -119,7 +119,9 @@ def test_send_error_latches_bus_fault_and_recover_waits_for_the_bus():
     assert out.fault_flags & Fault.BUS_ERROR and out.commanded_torque == 0.0
     future = master.request("recover")
     run(master, 1)
-    assert future.result(0)[0] is False                        # still failing
+    assert not future.done()                                   # judged over the recover window
+    run(master, 100)
+    assert future.result(0)[0] is False                        # still failing all that time
     link.fail = False
     run(master, 12)
     future = master.request("recover")
@@ -134,6 +136,8 @@ def test_emcy_and_malformed_frames_latch():
     link, master = make()
     run(master, 2)
     link.events = [("emcy", 0x8130, 0x11), ("malformed", "malformed TPDO1: 5 bytes, expected 8")]
+    assert run(master, 1)[-1].commanded_torque == 0.0          # undecided EMCY: no torque meanwhile
+    link.state = DriveState.FAULT_REACTION_ACTIVE              # the drive's statusword says fault
     out = run(master, 1)[-1]
     assert out.fault_flags & (Fault.EMCY | Fault.MASTER_HEARTBEAT_LOST | Fault.BUS_ERROR) == \
         Fault.EMCY | Fault.MASTER_HEARTBEAT_LOST | Fault.BUS_ERROR
