@@ -117,6 +117,11 @@ class BackendOptions:
     initial_crank_angle: float = 0.0
     realtime_priority: int = 0        # SCHED_FIFO priority of the CAN receive threads (0 = normal)
     realtime_cpu: int = -1            # CPU they are pinned to (-1 = none)
+    can_host: str = "127.0.0.1"       # socketcand: the server's host (loopback) ...
+    can_port: int = 29536             # ... and TCP port (no longer only python-can's environment)
+    description: object = None        # the DriveDescription (None: the shipped default with eds_path)
+    emulated_description: object = None   # sim_can: the description the emulated drive is built from
+                                          # (None: the same; tests build a drive that differs)
 
 
 def open_stack(options: BackendOptions, settings: LinkSettings, scaling: DriveScaling, make_plant) -> Stack:
@@ -128,7 +133,9 @@ def open_stack(options: BackendOptions, settings: LinkSettings, scaling: DriveSc
     if options.backend == "sim_can":
         return _sim_can_stack(options, settings, scaling, make_plant)
     try:
-        inner = can.Bus(interface=options.can_interface, channel=options.can_channel, bitrate=options.can_bitrate)
+        extra = dict(host=options.can_host, port=options.can_port) if options.can_interface == "socketcand" else {}
+        inner = can.Bus(interface=options.can_interface, channel=options.can_channel, bitrate=options.can_bitrate,
+                        **extra)
     except (OSError, can.CanError, ImportError, ValueError) as error:
         reason = f"cannot open CAN interface {options.can_interface}:{options.can_channel} ({error})"
         if not options.allow_sim_fallback:
@@ -150,6 +157,7 @@ def _sim_can_stack(options, settings, scaling, make_plant) -> Stack:
     drive_bus = can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
     emulator = EmulatedDrive(drive_bus, settings.drive_node_id, options.eds_path, make_plant, scaling,
                              initial_crank_angle=options.initial_crank_angle,
+                             description=options.emulated_description or options.description,
                              realtime_priority=options.realtime_priority, realtime_cpu=options.realtime_cpu)
     emulator.start()
     master_bus = can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
@@ -166,7 +174,7 @@ def _sim_can_stack(options, settings, scaling, make_plant) -> Stack:
 def _can_stack(backend, inner, options, settings, scaling, simulated) -> Stack:
     bus = InstrumentedBus(inner, options.candump_log, options.can_channel)
     link = CanOpenLink(bus, options.eds_path, settings, scaling, options.realtime_priority,
-                       options.realtime_cpu)
+                       options.realtime_cpu, description=options.description)
     link.open()
     return Stack(link, backend, simulated, bus=bus, closers=[link.close])
 

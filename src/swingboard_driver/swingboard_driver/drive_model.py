@@ -31,6 +31,16 @@ Mode switching: 0x6060 takes effect at the next SYNC while the power stage is of
 Operation enabled the drive keeps its mode (0x6061 shows the mode in effect; the master checks it
 before it enables and before it commands).
 
+Stops obey their option codes, with the time their ramp takes (issue 14): quick stop 0x605A
+(0: power off at once; 1/2: slow-down (0x6084, else 0x6085) / quick-stop ramp, then Switch on
+disabled; 5/6: the ramp, then Quick stop active holding at standstill), disable operation 0x605C
+(0: at once; 1: slow-down ramp, then Switched on), halt 0x605D (bit 8 in Operation enabled; 1/2:
+the ramp, then holding at standstill with the power stage on, statusword bit 10) and fault
+reaction 0x605E (0: torque off at once; 1/2: the ramp in Fault reaction active, then Fault).
+Statusword bit 7 is a warning (:meth:`DriveModel.raise_warning`), bit 11 an internal limit (the
+0x6072 torque clamp or the 0x6080 speed clamp acting). Polarity 0x607E reverses the reported
+position and velocity.
+
 Holding brake: engaged whenever the power stage is not enabled (any state but Operation enabled
 and Quick stop active). An engaged brake decelerates a moving crank with ``brake_torque`` and
 then holds it at standstill (it is sized to hold the bed's worst-case gravity load), so torque
@@ -42,7 +52,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Callable
 
-from .cia402 import (CYCLIC_MODES, MODE_CYCLIC_SYNCHRONOUS_POSITION, MODE_CYCLIC_SYNCHRONOUS_TORQUE,
+from .cia402 import (CW_HALT, CYCLIC_MODES, MODE_CYCLIC_SYNCHRONOUS_POSITION, MODE_CYCLIC_SYNCHRONOUS_TORQUE,
                      MODE_CYCLIC_SYNCHRONOUS_VELOCITY, DriveState, drive_transition, statusword_for)
 from .pdo import RxCommand, Tpdo1, Tpdo2
 from .units import DriveScaling, wrap_int32
@@ -110,6 +120,11 @@ class DriveModelConfig:
     standstill_velocity: float = 0.02
     quick_stop_margin: float = 0.5
     interpolation_raw: tuple = field(default=(1, -3), repr=False)
+    quick_stop_option: int = 2          # 0x605A
+    disable_operation_option: int = 0   # 0x605C
+    halt_option: int = 1                # 0x605D
+    fault_reaction_option: int = 0      # 0x605E
+    profile_deceleration: float = 0.0   # 0x6084 in acceleration units (0: the 0x6085 ramp)
 
 
 class DriveModel:
@@ -154,7 +169,11 @@ class DriveModel:
         self._previous_controlword = 0
         self._held_angle: float | None = initial_crank_angle
         self._plant = make_plant(initial_crank_angle, 0.0)
-        self._quick_stop: dict | None = None
+        self._ramp: dict | None = None            # a stop in progress (quick stop, halt, disable, fault)
+        self.polarity_reversed = False             # 0x607E reverses position and velocity as reported
+        self.warning = False                       # statusword bit 7
+        self.internal_limit = False                # statusword bit 11
+        self.halted = False                        # halt reached standstill: statusword bit 10
         self._integral = 0.0                       # N*m, the velocity loop's integral
         self._demand_clamped = 0                   # +1 / -1 while 0x6080 clamps the velocity demand
         self._following_since: float | None = None
@@ -202,6 +221,16 @@ class DriveModel:
             config.following_error_timeout = value * 1e-3
         elif index == 0x60FF:
             config.target_velocity = value
+        elif index == 0x605A:
+            config.quick_stop_option = value
+        elif index == 0x605C:
+            config.disable_operation_option = value
+        elif index == 0x605D:
+            config.halt_option = value
+        elif index == 0x605E:
+            config.fault_reaction_option = value
+        elif index == 0x6084:
+            config.profile_deceleration = float(value)
         elif index == 0x60C2 and subindex in (1, 2):
             mantissa, exponent = config.interpolation_raw
             config.interpolation_raw = (value, exponent) if subindex == 1 else (mantissa, value)
@@ -212,7 +241,7 @@ class DriveModel:
 
     def read_object(self, index: int, subindex: int = 0) -> int | None:
         """Live values of the drive (None: the stored object value applies)."""
-        live = {0x603F: self.error_code, 0x1001: self.error_register, 0x6041: statusword_for(self.state),
+        live = {0x603F: self.error_code, 0x1001: self.error_register, 0x6041: self.statusword(),
                 0x6061: self.mode_display, 0x60F4: self.following_error,
                 0x6064: self._position_actual()}
         return live.get(index)
@@ -223,8 +252,14 @@ class DriveModel:
         ``persistent``: the cause stays until :meth:`clear_fault_cause` (a fault reset is refused).
         """
         if self.state not in (DriveState.FAULT, DriveState.FAULT_REACTION_ACTIVE):
+            powered = self.state in POWERED
             self.state = DriveState.FAULT_REACTION_ACTIVE
-        self.applied_torque = 0.0                  # the reaction removes torque at once
+            kind = {1: "slow", 2: "quick"}.get(self.config.fault_reaction_option)
+            if kind and powered:                   # 0x605E 1/2: brake the motion under control first
+                self._start_ramp("fault", kind, DriveState.FAULT)
+            else:
+                self._ramp = None
+                self.applied_torque = 0.0          # 0x605E 0: the reaction removes torque at once
         self.error_code = error_code
         self.error_register = 0x01 | (0x10 if error_code & 0xFF00 in (0x8100, 0x8200, 0x8700) else 0)
         if persistent:
@@ -242,6 +277,15 @@ class DriveModel:
         codes, self.pending_emcy = self.pending_emcy, []
         return codes
 
+    def raise_warning(self, active: bool = True):
+        """A warning condition (statusword bit 7): the drive keeps operating."""
+        self.warning = active
+
+    def statusword(self) -> int:
+        follows = self.state == DriveState.OPERATION_ENABLED and self.mode_display in CYCLIC_MODES and not self.halted
+        return statusword_for(self.state, follows, warning=self.warning, target_reached=self.halted,
+                              internal_limit=self.internal_limit)
+
     @property
     def fault_cause_present(self) -> bool:
         return bool(self.fault_causes)
@@ -249,7 +293,7 @@ class DriveModel:
     # -- state ----------------------------------------------------------------------------
     @property
     def brake_engaged(self) -> bool:
-        return self.state not in POWERED
+        return self.state not in POWERED and not (self._ramp and self._ramp["purpose"] == "fault")
 
     @property
     def crank_angle(self) -> float:
@@ -268,12 +312,13 @@ class DriveModel:
     def sync(self, dt: float) -> tuple[Tpdo1, Tpdo2]:
         """Apply the latest RPDO, advance the drive and the plant by ``dt`` s, sample the TPDOs."""
         self._time += dt
-        if self.state == DriveState.FAULT_REACTION_ACTIVE:
+        if self.state == DriveState.FAULT_REACTION_ACTIVE and self._ramp is None:
             self.state = DriveState.FAULT        # reaction: power stage off, brake on
         before = self.state
         self.state = drive_transition(self.state, self.controlword, self._previous_controlword,
                                       self.fault_cause_present)
         self._previous_controlword = self.controlword
+        self._apply_options(before)
         if self.safe_torque_off and self.state == DriveState.OPERATION_ENABLED and before != self.state:
             self.state = before                  # STO: the power stage cannot be enabled
         if before == DriveState.FAULT and self.state != DriveState.FAULT:
@@ -282,15 +327,42 @@ class DriveModel:
             self.mode_display = self.config.mode_of_operation     # mode switch with the power stage off
         if self.state == DriveState.OPERATION_ENABLED and before != self.state:
             self._integral, self._following_since = 0.0, None       # the loops start afresh
-        if self.state == DriveState.QUICK_STOP_ACTIVE and before != DriveState.QUICK_STOP_ACTIVE:
-            self._start_quick_stop()
         torque = self._torque(dt)
         self._advance(torque, dt)
         self._supervise(dt)
         return self._sample()
 
+    def _apply_options(self, before: DriveState):
+        """What the transition just taken means under the option codes (the ramps they start)."""
+        config = self.config
+        if self.state == DriveState.QUICK_STOP_ACTIVE and before != DriveState.QUICK_STOP_ACTIVE:
+            option = config.quick_stop_option
+            if option == 0:
+                self.state, self._ramp = DriveState.SWITCH_ON_DISABLED, None   # power off at once
+            else:
+                then = DriveState.QUICK_STOP_ACTIVE if option in (5, 6) else DriveState.SWITCH_ON_DISABLED
+                self._start_ramp("quick_stop", "slow" if option in (1, 5) else "quick", then)
+        elif before == DriveState.OPERATION_ENABLED and self.state == DriveState.SWITCHED_ON \
+                and config.disable_operation_option == 1:
+            self.state = DriveState.OPERATION_ENABLED      # 0x605C 1: slow down first, then disable
+            if not (self._ramp and self._ramp["purpose"] == "disable"):
+                self._start_ramp("disable", "slow", DriveState.SWITCHED_ON)
+        elif self.state == DriveState.OPERATION_ENABLED:
+            halt = bool(self.controlword & CW_HALT)
+            ramping = self._ramp and self._ramp["purpose"] == "halt"
+            if halt and not ramping and before == DriveState.OPERATION_ENABLED:
+                self._start_ramp("halt", "quick" if config.halt_option == 2 else "slow", DriveState.OPERATION_ENABLED)
+            elif not halt and ramping:
+                self._ramp, self.halted, self._integral = None, False, 0.0       # the command takes over again
+        if self.state not in (DriveState.OPERATION_ENABLED, DriveState.QUICK_STOP_ACTIVE,
+                              DriveState.FAULT_REACTION_ACTIVE):
+            self._ramp, self.halted = None, False
+
     def _torque(self, dt: float) -> float:
-        limit = self.scaling.crank_torque(self.config.max_torque_per_mille)
+        limit = abs(self.scaling.crank_torque(self.config.max_torque_per_mille))
+        self.internal_limit = False
+        if self._ramp is not None:
+            return self._clamp(self._ramp_torque(dt), limit)
         if self.state == DriveState.OPERATION_ENABLED:
             mode = self.mode_display
             if mode == MODE_CYCLIC_SYNCHRONOUS_TORQUE:
@@ -299,16 +371,21 @@ class DriveModel:
                 return self._velocity_loop(self._velocity_demand(mode), limit, dt,
                                            self.scaling.crank_torque(self.command.torque_offset))
             return 0.0
-        if self.state == DriveState.QUICK_STOP_ACTIVE:
-            return max(-limit, min(limit, self._quick_stop_torque(dt)))
         return 0.0
+
+    def _clamp(self, torque: float, limit: float) -> float:
+        if abs(torque) > limit:
+            self.internal_limit = True             # statusword bit 11: 0x6072 acting
+            return math.copysign(limit, torque)
+        return torque
 
     def _torque_mode(self, limit: float) -> float:
         command = self.command
-        return max(-limit, min(limit, self.scaling.crank_torque(command.target_torque + command.torque_offset)))
+        return self._clamp(self.scaling.crank_torque(command.target_torque + command.torque_offset), limit)
 
     def _velocity_demand(self, mode: int) -> float:
         increments = self.scaling.increments_per_crank_rad
+        velocity_units = self.scaling.velocity_units_per_crank_rad_s
         command = self.command
         velocity_offset = command.velocity_offset
         if mode == MODE_CYCLIC_SYNCHRONOUS_POSITION:
@@ -321,12 +398,13 @@ class DriveModel:
                     velocity_offset = 0
             self.position_demand = target
             self.following_error = wrap_int32(target - self._position_actual())
-            demand = self.config.position_gain * self.following_error / increments + velocity_offset / increments
+            demand = self.config.position_gain * self.following_error / increments + velocity_offset / velocity_units
         else:
-            demand = (self.config.target_velocity + velocity_offset) / increments
+            demand = (self.config.target_velocity + velocity_offset) / velocity_units
         speed = self.max_crank_speed
         self.velocity_demand = max(-speed, min(speed, demand))
         self._demand_clamped = (demand > speed) - (demand < -speed)
+        self.internal_limit = bool(self._demand_clamped)   # statusword bit 11: 0x6080 acting
         return self.velocity_demand
 
     def _velocity_loop(self, demand: float, limit: float, dt: float, feedforward: float) -> float:
@@ -334,6 +412,8 @@ class DriveModel:
         error = demand - self.crank_velocity
         unclamped = config.velocity_gain * error + self._integral + feedforward
         torque = max(-limit, min(limit, unclamped))
+        if torque != unclamped:
+            self.internal_limit = True             # statusword bit 11: 0x6072 acting
         # Conditional integration: the integral holds while the torque clamp, or the 0x6080 clamp
         # of the demand, binds in the error's direction (no wind-up on a runaway demand).
         torque_free = torque == unclamped or (unclamped > limit) != (error > 0.0)
@@ -342,25 +422,35 @@ class DriveModel:
             self._integral += config.velocity_integral_gain * error * dt
         return torque
 
-    def _start_quick_stop(self):
-        deceleration = self.config.quick_stop_deceleration / self.scaling.increments_per_crank_rad
+    def _start_ramp(self, purpose: str, kind: str, then: DriveState):
+        """Ramp the velocity reference to zero at the quick-stop (0x6085) or slow-down (0x6084)
+        deceleration; at standstill (or after v/deceleration + margin) go to ``then``, holding at
+        standstill with the power stage on when ``then`` is powered."""
+        config = self.config
+        raw = config.profile_deceleration if kind == "slow" and config.profile_deceleration > 0 \
+            else config.quick_stop_deceleration
+        deceleration = raw / self.scaling.acceleration_units_per_crank_rad_s2
         velocity = self.crank_velocity
-        self._quick_stop = dict(velocity=velocity, deceleration=deceleration, integral=0.0,
-                                deadline=self._time + abs(velocity) / deceleration + self.config.quick_stop_margin)
+        self._ramp = dict(purpose=purpose, then=then, velocity=velocity, deceleration=deceleration, integral=0.0,
+                          deadline=self._time + abs(velocity) / deceleration + config.quick_stop_margin)
 
-    def _quick_stop_torque(self, dt: float) -> float:
-        stop = self._quick_stop
-        reference = max(0.0, abs(stop["velocity"]) - stop["deceleration"] * dt)
-        stop["velocity"] = math.copysign(reference, stop["velocity"])
-        error = stop["velocity"] - self.crank_velocity
-        stop["integral"] += error * dt
-        reference_reached = stop["velocity"] == 0.0
-        if (reference_reached and abs(self.crank_velocity) < self.config.standstill_velocity) \
-                or self._time >= stop["deadline"]:
-            self.state = DriveState.SWITCH_ON_DISABLED      # quick-stop option 2: then disable
-            self._quick_stop = None
-            return 0.0
-        return self.config.velocity_gain * error + self.config.velocity_integral_gain * stop["integral"]
+    def _ramp_torque(self, dt: float) -> float:
+        ramp, config = self._ramp, self.config
+        reference = max(0.0, abs(ramp["velocity"]) - ramp["deceleration"] * dt)
+        ramp["velocity"] = math.copysign(reference, ramp["velocity"])
+        error = ramp["velocity"] - self.crank_velocity
+        ramp["integral"] += error * dt
+        torque = config.velocity_gain * error + config.velocity_integral_gain * ramp["integral"]
+        stopped = (reference == 0.0 and abs(self.crank_velocity) < config.standstill_velocity) \
+            or self._time >= ramp["deadline"]
+        if not stopped:
+            return torque
+        if ramp["then"] in POWERED:                # hold at standstill, power stage on
+            self.state = ramp["then"]
+            self.halted = ramp["purpose"] == "halt"
+            return torque
+        self.state, self._ramp, self.halted = ramp["then"], None, False
+        return 0.0
 
     def _advance(self, torque: float, dt: float):
         self.applied_torque = torque
@@ -405,11 +495,13 @@ class DriveModel:
         self._following_since = None
 
     def _position_actual(self) -> int:
-        return wrap_int32(round(self.scaling.position_increments(self.crank_angle)) + self.position_offset)
+        position = round(self.scaling.position_increments(self.crank_angle)) + self.position_offset
+        if self.polarity_reversed:                 # 0x607E against the motor's mounting
+            position = 2 * self.scaling.position_zero - position
+        return wrap_int32(position)
 
     def _sample(self) -> tuple[Tpdo1, Tpdo2]:
-        follows = self.state == DriveState.OPERATION_ENABLED and self.mode_display in CYCLIC_MODES
-        return (Tpdo1(statusword_for(self.state, follows), self._position_actual(),
+        velocity = round(self.scaling.velocity_increments(self.crank_velocity))
+        return (Tpdo1(self.statusword(), self._position_actual(),
                       self.scaling.torque_per_mille(self.applied_torque + self.torque_actual_offset)),
-                Tpdo2(round(self.scaling.velocity_increments(self.crank_velocity)), self.error_code,
-                      self.mode_display))
+                Tpdo2(-velocity if self.polarity_reversed else velocity, self.error_code, self.mode_display))

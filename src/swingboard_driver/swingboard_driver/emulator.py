@@ -14,6 +14,11 @@ EDS plus what LocalNode does not do by itself.
   it raises by itself (following error, position limit, over-speed) are sent as EMCY.
 * Fault injection for tests: drop or delay frames, inject an EMCY, stop the heartbeat, patient
   resistance torque, raw frames.
+* Its object dictionary rules (issue 14, ``emulated_od.py``): unsupported 0x6060 or option codes
+  are refused with an SDO abort; the PDOs are whatever its mapping objects say at NMT start (any
+  layout, any COB-ID, disabled ones silent); its units, polarity and encoder zero come from the
+  drive description it is built for; an NMT stop or pre-operational while powered reacts as
+  0x6007 says (1 fault, 2 disable voltage, 3 quick stop) and the crank keeps moving meanwhile.
 
 Deadlines run on the emulator's own clock: if the emulator's supervision thread itself was not
 scheduled (the whole process stalled), that time does not count, and while frames wait in its
@@ -37,7 +42,9 @@ import can
 import canopen
 
 from . import pdo
-from .drive_model import DriveModel, DriveModelConfig
+from .cia402 import DriveState
+from .drive_model import POWERED, DriveModel, DriveModelConfig
+from .emulated_od import check_write, emulated_units, read_layouts
 from .sync_bus import drain, pause_notifier, resume_notifier
 from .faults import EMCY_HEARTBEAT, EMCY_PDO_LENGTH, EMCY_RPDO_TIMEOUT, EMCY_SYNC_LOST
 from .realtime import make_current_thread_realtime
@@ -46,8 +53,7 @@ from .units import DriveScaling
 logger = logging.getLogger(__name__)
 
 from .pdo import NMT_INITIALISING, NMT_OPERATIONAL, NMT_PRE_OPERATIONAL, NMT_STOPPED
-_SUPPORTED_MAPS = {0x1600: pdo.RPDO1_MAP, 0x1601: pdo.RPDO2_MAP, 0x1A00: pdo.TPDO1_MAP,
-                   0x1A01: pdo.TPDO2_MAP}
+EMCY_NMT_ABORT = 0x8100            # communication: the NMT master stopped the drive while powered
 
 
 class EmulatedDrive:
@@ -67,12 +73,16 @@ class EmulatedDrive:
     sync_loss_cycles : int
         SYNC periods without a SYNC before the drive faults (EMCY 0x8700) when no RPDO deadline
         is configured (with one, SYNC loss uses the same deadline).
+    description : DriveDescription, optional
+        The drive description it is built for: its units (factor group), motor mounting and
+        encoder zero (``emulation``), objects it lacks (``emulation.lacks``) and objects that
+        report other values (``emulation.objects``). None: the EDS as it is, ``scaling``.
     """
 
     def __init__(self, bus: can.BusABC, node_id: int, eds_path: str, make_plant, scaling: DriveScaling,
                  initial_crank_angle: float = 0.0, position_offset: int = 0, sync_loss_cycles: int = 20,
                  tick: float = 0.002, model_config: DriveModelConfig | None = None, realtime_priority: int = 0,
-                 realtime_cpu: int = -1):
+                 realtime_cpu: int = -1, description=None):
         self.bus = bus
         self.realtime_priority = realtime_priority
         self.realtime_cpu = realtime_cpu
@@ -81,6 +91,10 @@ class EmulatedDrive:
         self.tick = tick
         self.network = canopen.Network(bus)
         self.node = canopen.LocalNode(node_id, eds_path)
+        self.description = description
+        self._emulated = emulated_units(description, scaling)
+        for index in (description.emulation.get("lacks", []) if description else []):
+            del self.node.object_dictionary[index]           # a drive without this object
         self.network.add_node(self.node)
         # This emulator runs NMT and the heartbeat itself (LocalNode's NmtSlave sends no boot-up
         # on reset and starts an unsupervised periodic task on 0x1017 writes).
@@ -91,17 +105,17 @@ class EmulatedDrive:
         self.network.subscribe(pdo.NMT_COB_ID, self._on_nmt)
         self.network.subscribe(pdo.SYNC_COB_ID, self._on_sync)
         self._make_plant = make_plant
-        self._scaling = scaling
+        self._scaling = self._emulated.scaling
         self._initial_crank_angle = initial_crank_angle
         self._position_offset = position_offset
         self._model_config = model_config
         self.model = self._new_model()
         self.nmt_state = NMT_INITIALISING
         self._lock = threading.RLock()
-        self._rpdo_cob_id = pdo.RPDO1_BASE + node_id
-        self._rpdo2_cob_id = pdo.RPDO2_BASE + node_id
-        self._rpdo2 = (0, 0)            # velocity offset, target torque of the latest RPDO2
-        self._tpdo_cob_ids: list[int | None] = []
+        self._rpdo_layouts: dict = {}   # COB-ID -> PdoLayout, from the mapping objects at NMT start
+        self._tpdo_layouts: tuple = ()
+        self._rx_values: dict = {}      # (index, subindex) -> latest RPDO value, applied at the next SYNC
+        self._was_operational = False
         self._master_heartbeat_cob: int | None = None
         self._last = {}                 # "sync" / "rpdo" / "master_heartbeat" / "heartbeat_sent" -> time
         self._sync_count = 0
@@ -175,6 +189,7 @@ class EmulatedDrive:
                 self._send_due(now)
                 if self.nmt_state == NMT_OPERATIONAL:
                     self._check_deadlines(now)
+                if self._was_operational:            # stopped by NMT, the crank still moves
                     self._free_run(now)
             except can.CanError as error:
                 logger.warning("emulated drive: send failed: %s", error)
@@ -189,6 +204,12 @@ class EmulatedDrive:
     def clear_fault_cause(self):
         with self._lock:
             self.model.clear_fault_cause()
+
+    def inject_warning(self, error_code: int, register: int = 0x08, active: bool = True):
+        """A warning (statusword bit 7, EMCY with ``register``): the drive keeps operating."""
+        with self._lock:
+            self.model.raise_warning(active)
+            self._send(pdo.EMCY_BASE + self.node_id, pdo.pack_emcy(error_code if active else 0, register if active else 0))
 
     def set_patient_torque(self, torque: float):
         """External torque at the crank, N*m (patient resistance; + = counter-clockwise)."""
@@ -208,6 +229,8 @@ class EmulatedDrive:
             self.nmt_state = NMT_INITIALISING
             self._last.clear()
             self._last_step = None
+            self._was_operational = False
+            self._load_hardware_objects()
             self._load_settings()
             self._send(pdo.HEARTBEAT_BASE + self.node_id, b"\x00")
             self.nmt_state = NMT_PRE_OPERATIONAL
@@ -224,28 +247,55 @@ class EmulatedDrive:
                 self._boot()
             elif command == 0x01:
                 self._go_operational()
-            elif command == 0x02:
-                self.nmt_state = NMT_STOPPED
-            elif command == 0x80:
-                self.nmt_state = NMT_PRE_OPERATIONAL
+            elif command in (0x02, 0x80):
+                was = self.nmt_state
+                self.nmt_state = NMT_STOPPED if command == 0x02 else NMT_PRE_OPERATIONAL
+                if was == NMT_OPERATIONAL:
+                    self._abort_connection()
 
     def _go_operational(self):
-        for index, expected in _SUPPORTED_MAPS.items():
-            count = self.node.sdo[index][0].raw
-            entries = tuple(self.node.sdo[index][i].raw for i in range(1, count + 1))
-            if entries != tuple(pdo.mapping_entry(*e) for e in expected):
-                logger.error("unsupported PDO mapping in 0x%04X: %s", index, [hex(e) for e in entries])
-                self._send_emcy(EMCY_PDO_LENGTH)
-                return
-        self._rpdo_cob_id = self.node.sdo[0x1400][1].raw & 0x7FF
-        self._rpdo2_cob_id = self.node.sdo[0x1401][1].raw & 0x7FF
-        self._tpdo_cob_ids = []
-        for com in (0x1800, 0x1801):
-            cob = self.node.sdo[com][1].raw
-            self._tpdo_cob_ids.append(None if cob & 0x80000000 else cob & 0x7FF)
-        self.network.subscribe(self._rpdo_cob_id, self._on_rpdo)
-        self.network.subscribe(self._rpdo2_cob_id, self._on_rpdo2)
+        """NMT start: the PDOs as the drive's own communication and mapping objects say."""
+        def value(index, subindex):
+            return self.node.sdo[index][subindex].raw
+        od = self.node.object_dictionary
+        try:
+            rpdos = read_layouts(value, od, "RPDO", self.node_id)
+            tpdos = read_layouts(value, od, "TPDO", self.node_id)
+        except ValueError as error:
+            logger.error("emulated drive: unsupported PDO mapping: %s", error)
+            self._send_emcy(EMCY_PDO_LENGTH)
+            return
+        for cob in self._rpdo_layouts:
+            self.network.unsubscribe(cob, self._on_rpdo)
+        self._rpdo_layouts = {layout.cob_id: layout for layout in rpdos}
+        self._tpdo_layouts = tpdos
+        for cob in self._rpdo_layouts:
+            self.network.subscribe(cob, self._on_rpdo)
+        self._was_operational = True
         self.nmt_state = NMT_OPERATIONAL
+
+    def _abort_connection(self):
+        """Leaving OPERATIONAL while powered: the reaction of 0x6007 (0 none: the last torque holds)."""
+        option = self._od(0x6007)
+        if self.model.state not in POWERED:
+            return
+        if option == 1:
+            self._fault(EMCY_NMT_ABORT)
+        elif option == 2:
+            self.model.write_rpdo(0x00, self.model.command)                 # disable voltage
+        elif option == 3:
+            self.model.write_rpdo(0x02, self.model.command)                 # quick stop
+
+    def _load_hardware_objects(self):
+        """The values this drive answers for its factor group (from the description it is built for)."""
+        od = self.node.object_dictionary
+        for (index, subindex), raw in self._emulated.objects.items():
+            if index not in od:
+                continue
+            entry = od[index]
+            variable = entry[subindex] if hasattr(entry, "subindices") else entry
+            self.node.data_store.setdefault(index, {})[subindex] = variable.encode_raw(raw)
+        self._supported_modes = self.node.sdo[0x6502].raw if 0x6502 in od else 0
 
     # -- object dictionary hooks --------------------------------------------------------------
     def _on_read(self, index, subindex, od):
@@ -253,7 +303,10 @@ class EmulatedDrive:
 
     def _on_write(self, index, subindex, od, data):
         value = od.decode_raw(data)
-        if self.model.write_object(index, subindex, value):
+        check_write(index, subindex, value, self._supported_modes)   # SdoAbortedError: refused, not stored
+        if index == 0x607E:
+            self.model.polarity_reversed = bool(value & 0x80) != self._emulated.motor_reversed
+        elif self.model.write_object(index, subindex, value):
             pass                                           # a drive-law object (DriveModel)
         elif index == 0x1016 and subindex == 1:
             master_id = (value >> 16) & 0x7F
@@ -284,9 +337,11 @@ class EmulatedDrive:
             self._sync_count += 1
             tpdo1, tpdo2 = self.model.sync(self._sync_period())
             self._send_model_emcy()
-            for cob, payload in zip(self._tpdo_cob_ids, (pdo.pack_tpdo1(tpdo1), pdo.pack_tpdo2(tpdo2))):
-                if cob is not None:
-                    self._send(cob, payload)
+            values = {(0x6041, 0): tpdo1.statusword, (0x6064, 0): tpdo1.position, (0x6077, 0): tpdo1.torque,
+                      (0x606C, 0): tpdo2.velocity, (0x603F, 0): tpdo2.error_code, (0x6061, 0): tpdo2.mode_display,
+                      (0x60F4, 0): self.model.following_error}
+            for layout in self._tpdo_layouts:
+                self._send(layout.cob_id, layout.pack(values))
 
     def _sync_period(self) -> float:
         return self._od(0x1006) * 1e-6 or 0.001
@@ -301,36 +356,27 @@ class EmulatedDrive:
             self._last_step = now
 
     def _on_rpdo(self, can_id, data, timestamp):
+        """Any RPDO of the present mapping: its values are applied at the next SYNC. The RPDO
+        deadline watches the one that carries the controlword; a malformed RPDO faults the drive."""
         if can_id in self.drop_rx or self.nmt_state != NMT_OPERATIONAL:
             return
         with self._lock:
+            layout = self._rpdo_layouts.get(can_id)
+            if layout is None:
+                return
             try:
-                controlword, position, torque_offset = pdo.unpack_rpdo1(bytes(data))
+                self._rx_values.update(layout.unpack(bytes(data)))
             except pdo.FrameError:
                 self.model.raise_fault(EMCY_PDO_LENGTH)
                 self._send_emcy(EMCY_PDO_LENGTH)
                 return
-            self._last["rpdo"] = self._time()
-            velocity_offset, target_torque = self._rpdo2
-            self.model.write_rpdo(controlword, pdo.RxCommand(position, velocity_offset, torque_offset, target_torque))
-            self.model.clear_fault_cause(EMCY_RPDO_TIMEOUT)
-
-    def _on_rpdo2(self, can_id, data, timestamp):
-        """RPDO2 (velocity offset, target torque): applied at the next SYNC with RPDO1, in either
-        order. The RPDO deadline watches RPDO1 (it carries the controlword). A malformed RPDO2
-        faults the drive like a malformed RPDO1."""
-        if can_id in self.drop_rx or self.nmt_state != NMT_OPERATIONAL:
-            return
-        with self._lock:
-            try:
-                self._rpdo2 = pdo.unpack_rpdo2(bytes(data))
-            except pdo.FrameError:
-                self.model.raise_fault(EMCY_PDO_LENGTH)
-                self._send_emcy(EMCY_PDO_LENGTH)
-                return
-            command = self.model.command
-            self.model.command = dataclasses.replace(command, velocity_offset=self._rpdo2[0],
-                                                     target_torque=self._rpdo2[1])
+            values = self._rx_values
+            if (0x6040, 0) in layout.objects:
+                self._last["rpdo"] = self._time()
+                self.model.clear_fault_cause(EMCY_RPDO_TIMEOUT)
+            self.model.write_rpdo(values.get((0x6040, 0), 0), pdo.RxCommand(
+                values.get((0x607A, 0), 0), values.get((0x60B1, 0), 0), values.get((0x60B2, 0), 0),
+                values.get((0x6071, 0), 0)))
 
     def _on_master_heartbeat(self, can_id, data, timestamp):
         if can_id in self.drop_rx:
@@ -357,8 +403,9 @@ class EmulatedDrive:
                         self._last_step += stalled
                 try:
                     self._send_due(now)
-                    if self.nmt_state == NMT_OPERATIONAL and not self._receive_backlog():
-                        self._check_deadlines(now)
+                    if self._was_operational and not self._receive_backlog():
+                        if self.nmt_state == NMT_OPERATIONAL:
+                            self._check_deadlines(now)
                         self._free_run(now)
                 except can.CanError as error:
                     logger.warning("emulated drive: send failed: %s", error)

@@ -41,16 +41,24 @@ class SimBed:
     """Master + emulated drive over sim_can (or the plant backend), with test-controlled inputs."""
 
     def __init__(self, backend="sim_can", limits=None, settings=None, initial_crank_angle=0.0,
-                 realtime_priority=REALTIME_PRIORITY):
+                 realtime_priority=REALTIME_PRIORITY, description=None):
         self.make_plant = dynamics_plant_factory("", -1.0, 0.0)
         self.dynamics = self.make_plant.dynamics
-        self.settings = settings or LinkSettings(max_torque_per_mille=SCALING.torque_per_mille(38.0), **TEST_LINK)
-        options = BackendOptions(backend=backend, eds_path=EDS, initial_crank_angle=initial_crank_angle,
-                                 realtime_priority=realtime_priority)
-        self.stack = open_stack(options, self.settings, SCALING, self.make_plant)
-        self.stack.link.configure()
+        self.scaling = description.scaling() if description else SCALING
+        node_id = dict(drive_node_id=description.node_id) if description else {}
+        self.settings = settings or LinkSettings(max_torque_per_mille=abs(self.scaling.torque_per_mille(38.0)),
+                                                 **node_id, **TEST_LINK)
+        options = BackendOptions(backend=backend, eds_path=description.eds_path if description else EDS,
+                                 initial_crank_angle=initial_crank_angle, realtime_priority=realtime_priority,
+                                 description=description)
+        self.stack = open_stack(options, self.settings, self.scaling, self.make_plant)
+        try:
+            self.stack.link.configure()
+        except Exception:
+            self.stack.close()
+            raise
         supervision = Supervision(**{**TEST_LIMITS, **(limits or {})})
-        self.master = DriveMaster(self.stack.link, SCALING, supervision, self.settings.cycle_period)
+        self.master = DriveMaster(self.stack.link, self.scaling, supervision, self.settings.cycle_period)
         self.inputs = CycleInput(torque=0.0, torque_allowed=True, inhibit_flags=0, stop_category=None)
         self.outputs = []
         self.runner = CyclicRunner(self._step, self.settings.cycle_period, realtime_priority=realtime_priority)
@@ -93,7 +101,7 @@ class SimBed:
                 f"{sorted(hex(c) for c in self.drive.fault_causes)}; master faults {self.master.faults.texts()}")
 
     def recover(self):
-        return self.master.request("recover").result(1.0)
+        return self.master.request("recover").result(3.0)
 
     def close(self):
         self.runner.stop()
