@@ -286,13 +286,12 @@ def run(args, domain_id: int) -> int:
     from swingboard_bringup.bringup import START_ORDER, STOP_ORDER, BringupError, Session
     from swingboard_bringup.ros_client import RosClient, ServiceError
     from swingboard_common import names
-    from swingboard_driver.units import DriveScaling
+    from swingboard_driver.drive_description import load_description
 
     period = float(_config_value("driver", "cycle_period"))
     priority = int(_config_value("driver", "realtime_priority"))
     max_torque = float(_config_value("driver", "max_torque"))
-    scaling = DriveScaling(int(_config_value("driver", "encoder_increments_per_rev")),
-                           float(_config_value("driver", "gear_ratio")), float(_config_value("driver", "rated_torque")))
+    scaling = load_description(str(ROOT / "config" / "drives" / _config_value("driver", "drive_description"))).scaling()
 
     runs_dir = pathlib.Path(tempfile.mkdtemp(prefix="bench_system-"))
     run_dir = runs_dir / "bench-system"

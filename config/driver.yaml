@@ -8,10 +8,11 @@ driver:
     allow_sim_fallback: false    # socketcan unavailable: true = simulated plant (loudly), false = fail
     can_interface: socketcan
     can_channel: can0
-    can_bitrate: 1000000
-    eds_file: ""                 # "" = installed share/swingboard_driver/eds/swingboard_drive.eds
+    can_bitrate: 1000000         # must equal the drive description's bitrate
+    can_host: 127.0.0.1          # socketcand only (loopback)
+    can_port: 29536              # socketcand only
+    drive_description: swingboard_emulated.yaml   # config/drives/: EDS, node id, SDO writes, PDOs, units
     candump_log: ""              # e.g. /tmp/driver.candump.log
-    drive_node_id: 2
     master_node_id: 1
     cycle_period: 0.001          # s, SYNC period
     control_period: 0.004        # s, host control period: in simulation one lockstep step (4 SYNC cycles)
@@ -23,9 +24,6 @@ driver:
     master_heartbeat_period: 0.05
     heartbeat_timeout_factor: 3.0
     rpdo_deadline: 0.02          # s
-    encoder_increments_per_rev: 131072
-    gear_ratio: 10.0
-    rated_torque: 1.27           # N*m at the motor (0x6076)
     max_torque: 34.0             # N*m at the crank (swingboard_dynamics crank_torque_limit: 3.8 N*m x 10 x 0.9)
     over_torque: 38.0            # N*m at the crank, the motor peak through the reducer
     over_speed: 2.5              # rad/s at the crank (~24 rpm)
@@ -34,6 +32,11 @@ driver:
     stale_hold_cycles: 2
     stale_fault_cycles: 20       # the simulated bed (lockstep) uses the bed's value too
     enable_timeout: 1.0          # s
+    fault_reaction_timeout: 1.0  # s, a fault reset waits this long for the drive to leave Fault reaction active
+    reset_check_time: 0.1        # s, after the reset the drive must leave Fault within this
+    recover_window: 0.1          # s, a recover is refused only if a cause stays present this long
+    emcy_decision_time: 0.01     # s, an EMCY waits this long for the statusword to say fault or warning
+    stale_reaction: halt         # halt (bit 8, drive holds powered) | quick_stop, on a stale/torque-off command
     quick_stop_deceleration: 4.0 # rad/s^2 at the crank
     drive_mode: cst              # csp (the drive closes position + velocity loops; the node default) | cst (host FF+PID, the paper's scheme) | csv. The shipped bed stays on cst until the system session test is shown to pass in csp (docs/driver.md)
     position_loop_gain: 20.0     # 1/s, the drive's position loop (0x60FB:1)

@@ -45,6 +45,7 @@ drive:
       mapping:
         - {index: 0x6071, sub_index: 0}   # target torque first
         - {index: 0x6040, sub_index: 0}
+    2: {enabled: false}                   # the drive's default RPDO2: not used (CST only)
   tpdo:
     1:
       enabled: true

@@ -71,6 +71,10 @@ RENAMED_PARAMETERS = {
     "head_load_mass": "patient_load_mass", "arm_load_mass": "patient_load_mass",
     "head_load_distance": "patient_load_distance", "arm_load_distance": "patient_load_distance",
     "patient_mass": "patient_load_mass", "patient_com_distance": "patient_load_distance",
+    # driver: the drive's EDS, node id and units are in its drive description file (issue 14)
+    "eds_file": "drive_description", "drive_node_id": "drive_description",
+    "encoder_increments_per_rev": "drive_description", "gear_ratio": "drive_description",
+    "rated_torque": "drive_description",
 }
 
 

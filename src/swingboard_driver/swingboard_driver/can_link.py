@@ -83,7 +83,8 @@ def drive_objects(settings: LinkSettings, scaling: DriveScaling,
     s = settings
     increments = scaling.increments_per_crank_rad
     limits = s.position_limits(crank_angle) if callable(s.position_limits) else s.position_limits
-    low, high = (0, 0) if limits is None else (round(limits[0] * increments), round(limits[1] * increments))
+    low, high = (0, 0) if limits is None else (round(scaling.position_increments(limits[0])),   # crank zero included
+                                               round(scaling.position_increments(limits[1])))
     window = round(s.following_error_window * increments) if s.following_error_window > 0 else FOLLOWING_ERROR_OFF
     value, index = interpolation_period(s.cycle_period)
     return [
@@ -263,6 +264,11 @@ class CanOpenLink:
         device_type = drive_config.read(self.node, 0x1000, 0, "device type")
         if device_type & 0xFFFF != 402:
             raise LinkError(f"drive {self.settings.drive_node_id} is not a CiA 402 device (0x1000 = 0x{device_type:08X})")
+        zero = self.description.crank_zero
+        if zero.method == "homing":                          # never run the bed on an unknown crank zero
+            raise drive_config.ConfigureError(
+                f"crank_zero.method homing (0x6098 = {zero.homing_method}) is not run by this driver yet; "
+                "describe the crank zero as method: offset (the position value at crank angle 0)")
         drive_config.check_modes(self.node, self.description, (self.settings.mode,))
         drive_config.check_mode_mapping(self.description, self.settings.mode)
         self.scaling = drive_config.read_units(self.node, self.description)

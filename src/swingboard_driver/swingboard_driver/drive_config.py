@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 
+from canopen.objectdictionary import ODVariable
 from canopen.sdo.exceptions import SdoAbortedError, SdoCommunicationError
 
 from .drive_description import DERIVED_VALUES, DriveDescription
@@ -39,7 +40,9 @@ def _label(index: int, subindex: int = 0, name: str = "") -> str:
 
 def _variable(node, index, subindex):
     entry = node.sdo[index]
-    return entry[subindex] if subindex or not hasattr(entry, "raw") else entry
+    if isinstance(entry.od, ODVariable):                 # (hasattr(entry, "raw") would upload it)
+        return entry
+    return entry[subindex]
 
 
 def read(node, index: int, subindex: int = 0, name: str = "") -> int:

@@ -31,10 +31,11 @@ from .backends import BACKENDS, BackendError, BackendOptions, dynamics_plant_fac
 from .board import board_kinematics, crank_limits_for_board_envelope
 from .can_link import LinkError, LinkSettings
 from .cia402 import MODES_BY_NAME, DriveState
+from .drive_description import load_description, resolve_description
 from .command_gate import CommandGate, GateSettings
 from .cyclic import CyclicRunner, LockstepRunner
 from .lockstep import StepInputs
-from .master import INHIBIT_SAFETY_NOT_OK, POWERED, DriveMaster, Supervision
+from .master import INHIBIT_SAFETY_NOT_OK, POWERED, STALE_REACTIONS, DriveMaster, Supervision
 from .realtime import make_current_thread_realtime
 from .units import DriveScaling
 
@@ -53,8 +54,13 @@ SPECS = [
                   "adapters only: an interface that carries CAN over the LAN is refused)",
                   choices=CAN_INTERFACES),
     ParameterSpec("can_channel", "can0", "CAN channel of the bed's bus"),
-    ParameterSpec("can_bitrate", 1_000_000, "bit/s (the cyclic exchange needs 1 Mbit/s)", 125_000, 1_000_000),
-    ParameterSpec("eds_file", "", "drive EDS; empty = the installed swingboard_drive.eds"),
+    ParameterSpec("can_bitrate", 1_000_000, "bit/s (the cyclic exchange needs 1 Mbit/s); must equal the drive "
+                  "description's bitrate", 125_000, 1_000_000),
+    ParameterSpec("can_host", "127.0.0.1", "socketcand only: host of the socketcand server (loopback only)"),
+    ParameterSpec("can_port", 29536, "socketcand only: TCP port of the socketcand server", 1, 65535),
+    ParameterSpec("drive_description", "swingboard_emulated.yaml", "drive description file (config/drives/*.yaml: "
+                  "EDS, node id, SDO writes, PDO maps, units, polarity, crank zero); a bare name is taken from "
+                  "the installed share/swingboard_driver/drives"),
     ParameterSpec("candump_log", "", "path of a candump-format log of every frame, inside run_directory "
                   "(a relative path is taken from there); empty = off"),
     ParameterSpec("safety_key_file", "", "path of the bed's safety key (swingboard-session creates it, "
@@ -62,7 +68,6 @@ SPECS = [
                   "off (development only)", read_only=True),
     ParameterSpec("run_directory", "", "directory the driver may write into (candump_log); empty = the "
                   "working directory; swingboard-session passes its run directory", read_only=True),
-    ParameterSpec("drive_node_id", 2, "CANopen node id of the drive", 1, 127),
     ParameterSpec("master_node_id", 1, "CANopen node id of this master (its heartbeat)", 1, 127),
     ParameterSpec("cycle_period", 0.001, "s, SYNC period of the cyclic loop", 0.0005, 0.01),
     ParameterSpec("control_period", 0.004, "s, host control period: in simulation (use_sim_time) one lockstep "
@@ -81,9 +86,6 @@ SPECS = [
     ParameterSpec("master_heartbeat_period", 0.05, "s, this master's heartbeat", 0.01, 1.0),
     ParameterSpec("heartbeat_timeout_factor", 3.0, "a heartbeat is lost after this many periods", 1.5, 10.0),
     ParameterSpec("rpdo_deadline", 0.02, "s, the drive faults without RPDO1 for this long (0x1400:5)", 0.002, 1.0),
-    ParameterSpec("encoder_increments_per_rev", 131072, "encoder increments per motor revolution (0x608F)", 1, 1 << 30),
-    ParameterSpec("gear_ratio", 10.0, "motor revolutions per crank revolution (0x6091)", 0.1, 1000.0),
-    ParameterSpec("rated_torque", 1.27, "N*m at the motor, drive's rated torque (0x6076)", 0.01, 1000.0),
     ParameterSpec("max_torque", 34.0, "N*m at the crank, command limit (0x6072)", 0.1, 1000.0),
     ParameterSpec("over_torque", 38.0, "N*m at the crank, measured torque fault limit (>= max_torque)", 0.1, 1000.0),
     ParameterSpec("over_speed", 2.5, "rad/s at the crank, velocity fault limit", 0.05, 50.0),
@@ -93,6 +95,16 @@ SPECS = [
                   "(the bed: 2)", 0, 500),
     ParameterSpec("stale_fault_cycles", 20, "cycles without TPDOs before the stale-feedback fault", 1, 1000),
     ParameterSpec("enable_timeout", 1.0, "s, bound of the walk to Operation enabled", 0.05, 30.0),
+    ParameterSpec("fault_reaction_timeout", 1.0, "s a fault reset waits for the drive to leave Fault reaction "
+                  "active (CiA 402 resets from Fault only)", 0.01, 30.0),
+    ParameterSpec("reset_check_time", 0.1, "s after the fault reset within which the drive must leave Fault",
+                  0.005, 10.0),
+    ParameterSpec("recover_window", 0.1, "s a recover request is judged over: refused only if a cause stays "
+                  "present that long", 0.0, 10.0),
+    ParameterSpec("emcy_decision_time", 0.01, "s an EMCY with its error register set waits for a statusword "
+                  "saying fault or warning, with zero torque; then it is a fault", 0.001, 1.0),
+    ParameterSpec("stale_reaction", "halt", "a stale or torque-off command while enabled: halt (bit 8, the drive "
+                  "stops on 0x605D and holds powered) or quick_stop (0x605A)", choices=STALE_REACTIONS),
     ParameterSpec("quick_stop_deceleration", 4.0, "rad/s^2 at the crank, quick stop ramp (0x6085)", 0.1, 1000.0),
     ParameterSpec("drive_mode", "csp", "CiA 402 mode of operation (0x6060): csp = the drive closes position and "
                   "velocity loops on the controller's target + feed-forward, cst = the host closes every loop "
@@ -213,15 +225,17 @@ class DriverNode(LifecycleNode):
             problem = check_values(v)
             if problem:
                 raise ValueError(problem)
-            scaling = DriveScaling(v["encoder_increments_per_rev"], v["gear_ratio"], v["rated_torque"])
+            description = configure_description(v)
+            scaling = description.scaling()
             make_plant = dynamics_plant_factory(v["linkage_config"], v["patient_load_mass"],
                                                 v["patient_load_distance"])
-            settings = link_settings(v, scaling, make_plant.dynamics.linkage)
+            settings = link_settings(v, scaling, make_plant.dynamics.linkage, description.node_id)
             self._linkage = make_plant.dynamics.linkage
             options = BackendOptions(v["backend"], v["can_interface"], v["can_channel"], v["can_bitrate"],
-                                     v["allow_sim_fallback"], v["eds_file"] or installed_eds(),
+                                     v["allow_sim_fallback"], description.eds_path,
                                      candump_path(v),
-                                     v["initial_crank_angle"], v["realtime_priority"], v["realtime_cpu"])
+                                     v["initial_crank_angle"], v["realtime_priority"], v["realtime_cpu"],
+                                     can_host=v["can_host"], can_port=v["can_port"], description=description)
             if self._sim_time and v["backend"] == "socketcan" and not v["allow_sim_fallback"]:
                 raise ValueError("use_sim_time is true but the backend is socketcan: the bed runs on wall time")
             if v["backend"] == "socketcan" and not v["allow_sim_fallback"] and not v["safety_key_file"]:
@@ -236,6 +250,10 @@ class DriverNode(LifecycleNode):
                 self.get_logger().error(self._stack.fallback_reason)
                 self._event(f"driver: {self._stack.fallback_reason}")
             self._stack.link.configure()
+            self.get_logger().info(f"drive configured from {description.path}: {description.name}, node "
+                                   f"{description.node_id}, units {description.units.source}, polarity {description.polarity}")
+            for text in self._stack.link.configure_warnings if hasattr(self._stack.link, "configure_warnings") else []:
+                self._event(f"driver: configure warning: {text}")
         except (BackendError, LinkError, ValueError, OSError) as error:
             self.get_logger().error(f"configure failed: {error}")
             self._release()
@@ -585,7 +603,7 @@ class DriverNode(LifecycleNode):
                                                       request.patient_torque)
             response.message = fault_injection.apply(
                 command, stack.emulator if stack else None, stack.bus if stack else None,
-                self.values["drive_node_id"])
+                stack.link.settings.drive_node_id if stack else 0)
             response.success = True
             self.get_logger().warn(f"fault injected: {response.message}")
             self._event(f"driver: fault injected: {response.message}")
@@ -598,7 +616,9 @@ class DriverNode(LifecycleNode):
         return response
 
     def _on_recover(self, request, response):
-        ok, message = self._request("recover")
+        s = self._master.supervision if self._master is not None else None
+        timeout = 1.0 + (s.recover_window + s.fault_reaction_timeout + s.reset_check_time if s else 0.0)
+        ok, message = self._request("recover", timeout)
         if ok:
             deadline = time.monotonic() + 0.5
             while time.monotonic() < deadline:
@@ -676,7 +696,9 @@ def diagnostics(node: DriverNode) -> list[DiagnosticStatus]:
                dict(period=period, **{k: f"{v:.6g}" for k, v in timing.items()})),
         status("bus", DiagnosticStatus.OK, f"{frames_per_s:.0f} frames/s, load {bus_load * 100:.1f} %",
                dict(backend=stack.backend, simulated=stack.simulated, frames_per_s=f"{frames_per_s:.0f}",
-                    bus_load=f"{bus_load:.3f}", frames_sent=link.frames_sent, frames_received=link.frames_received)),
+                    bus_load=f"{bus_load:.3f}", frames_sent=link.frames_sent, frames_received=link.frames_received,
+                    bus_state=master.bus_state,
+                    warnings="; ".join(text for _, text in list(master.warnings)[-3:]))),
         status("drive state", state_level, state_message,
                dict(drive_state=output.drive_state.name if output else "UNKNOWN", intent=master.intent.value,
                     fault_flags=faults.flags, inhibit_flags=output.inhibit_flags if output else 0,
@@ -689,11 +711,18 @@ def diagnostics(node: DriverNode) -> list[DiagnosticStatus]:
 
 
 def check_paths(v: dict) -> str | None:
-    """The path parameters: ``eds_file`` and ``linkage_config`` empty or readable regular files,
+    """The path parameters: ``drive_description`` a readable regular file (a bare name in the
+    installed descriptions' directory), ``linkage_config`` empty or a readable regular file,
     ``candump_log`` empty or a file path inside ``run_directory`` (symlinks resolved) whose
     directory exists and that is not something other than a regular file; the reason, or None.
     """
-    for name in ("eds_file", "linkage_config"):
+    description = v["drive_description"]
+    if not description:
+        return "drive_description is empty: name a file of config/drives (e.g. swingboard_emulated.yaml)"
+    path = resolve_description(description)
+    if not os.path.isfile(path) or not os.access(path, os.R_OK):
+        return f"drive_description {description!r}: {path} is not a readable regular file"
+    for name in ("linkage_config",):
         path = v[name]
         if path and not os.path.isfile(path):
             return f"{name} {path!r} is not a regular file"
@@ -725,13 +754,17 @@ def check_values(v: dict) -> str | None:
         return problem
     if v["can_interface"] not in CAN_INTERFACES:
         return f"can_interface {v['can_interface']!r} is not one of {', '.join(CAN_INTERFACES)}"
-    if v["master_node_id"] == v["drive_node_id"]:
-        return f"master_node_id and drive_node_id are both {v['drive_node_id']}: they must differ"
+    basics = _description_basics(resolve_description(v["drive_description"]))
+    if basics and basics.get("node_id") == v["master_node_id"]:
+        return (f"master_node_id and the drive's node id (drive_description {v['drive_description']}) are both "
+                f"{v['master_node_id']}: they must differ")
+    if basics and isinstance(basics.get("bitrate"), int) and basics["bitrate"] != v["can_bitrate"]:
+        return (f"can_bitrate {v['can_bitrate']} differs from the drive description's bitrate {basics['bitrate']} "
+                f"(drive_description {v['drive_description']})")
+    if v["can_interface"] == "socketcand" and not _loopback(v["can_host"]):
+        return f"can_host {v['can_host']!r} is not a loopback address: CAN stays on this machine"
     if v["over_torque"] < v["max_torque"]:
         return f"over_torque ({v['over_torque']} N*m) must be >= max_torque ({v['max_torque']} N*m)"
-    per_mille = v["max_torque"] / (v["rated_torque"] * v["gear_ratio"]) * 1000.0
-    if per_mille > 32767:
-        return f"max_torque {v['max_torque']} N*m is {per_mille:.0f} per mille of rated torque, beyond 0x6072's range"
     if v["stale_fault_cycles"] <= v["stale_hold_cycles"]:
         return "stale_fault_cycles must be > stale_hold_cycles"
     if v["rpdo_deadline"] <= 2 * v["cycle_period"]:
@@ -761,12 +794,50 @@ def position_limits(v: dict, linkage):
     return None
 
 
-def link_settings(v: dict, scaling: DriveScaling, linkage=None) -> LinkSettings:
-    return LinkSettings(drive_node_id=v["drive_node_id"], master_node_id=v["master_node_id"],
+def _description_basics(path: str) -> dict | None:
+    """Node id and bitrate of a description file, for the checks at set time (the whole file is
+    validated at configure); None if it cannot be read as one."""
+    import yaml
+    try:
+        with open(path, encoding="utf-8") as stream:
+            drive = (yaml.safe_load(stream) or {}).get("drive")
+    except (OSError, yaml.YAMLError, AttributeError):
+        return None
+    return drive if isinstance(drive, dict) else None
+
+
+def _loopback(host: str) -> bool:
+    import ipaddress
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
+
+
+def configure_description(v: dict):
+    """The drive description of the parameters, checked against them (ValueError with the reason)."""
+    description = load_description(resolve_description(v["drive_description"]))
+    if description.node_id == v["master_node_id"]:
+        raise ValueError(f"master_node_id and the drive's node id ({description.path}) are both "
+                         f"{description.node_id}: they must differ")
+    if description.bitrate != v["can_bitrate"]:
+        raise ValueError(f"can_bitrate {v['can_bitrate']} differs from the drive description's bitrate "
+                         f"{description.bitrate} ({description.path})")
+    per_mille = v["max_torque"] / abs(description.scaling().crank_torque_per_mille)
+    if per_mille > 32767:
+        raise ValueError(f"max_torque {v['max_torque']} N*m is {per_mille:.0f} per mille of rated torque, "
+                         "beyond 0x6072's range")
+    return description
+
+
+def link_settings(v: dict, scaling: DriveScaling, linkage=None, drive_node_id: int = 2) -> LinkSettings:
+    return LinkSettings(drive_node_id=drive_node_id, master_node_id=v["master_node_id"],
                         cycle_period=v["cycle_period"], drive_heartbeat_period=v["drive_heartbeat_period"],
                         master_heartbeat_period=v["master_heartbeat_period"],
                         heartbeat_timeout_factor=v["heartbeat_timeout_factor"], rpdo_deadline=v["rpdo_deadline"],
-                        max_torque_per_mille=round(v["max_torque"] / scaling.crank_torque_per_mille),
+                        max_torque_per_mille=round(v["max_torque"] / abs(scaling.crank_torque_per_mille)),
                         quick_stop_deceleration=v["quick_stop_deceleration"],
                         max_crank_speed_rpm=v["over_speed"] * 60.0 / (2.0 * math.pi),
                         mode=MODES_BY_NAME[v["drive_mode"]], position_gain=v["position_loop_gain"],
@@ -782,7 +853,10 @@ def supervision(v: dict) -> Supervision:
                        stale_hold_cycles=v["stale_hold_cycles"], stale_fault_cycles=v["stale_fault_cycles"],
                        enable_timeout=v["enable_timeout"],
                        heartbeat_timeout=v["drive_heartbeat_period"] * v["heartbeat_timeout_factor"],
-                       command_hold_time=v["command_hold_time"])
+                       command_hold_time=v["command_hold_time"],
+                       fault_reaction_timeout=v["fault_reaction_timeout"], reset_check_time=v["reset_check_time"],
+                       recover_window=v["recover_window"], emcy_decision_time=v["emcy_decision_time"],
+                       stale_reaction=v["stale_reaction"])
 
 
 def _seconds(stamp) -> float:

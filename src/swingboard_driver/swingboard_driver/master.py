@@ -63,6 +63,7 @@ POWERED = (DriveState.OPERATION_ENABLED, DriveState.QUICK_STOP_ACTIVE)
 # The drive's heartbeat is judged only over time the master was running to watch it; a stall long
 # enough to matter trips the drive's own RPDO deadline, which the master latches from its EMCY.
 STALL_CYCLES = 100
+STALE_REACTIONS = ("halt", "quick_stop")
 # Longest transport latency a CSP command's interpolation compensates (its age at arrival), cycles.
 MAX_LEAD_CYCLES = 20
 
@@ -105,6 +106,9 @@ class Supervision:
     emcy_decision_time : float
         s an EMCY with its error register set waits for a statusword saying fault or warning;
         then it is a fault.
+    stale_reaction : str
+        A stale (or torque-off) command while enabled: "halt" (bit 8, the drive holds powered)
+        or "quick_stop" (0x605A).
     """
 
     max_torque: float = 34.0
@@ -122,6 +126,11 @@ class Supervision:
     reset_check_time: float = 0.1
     recover_window: float = 0.1
     emcy_decision_time: float = 0.01
+    stale_reaction: str = "halt"
+
+    def __post_init__(self):
+        if self.stale_reaction not in STALE_REACTIONS:
+            raise ValueError(f"stale_reaction {self.stale_reaction!r} is not one of {', '.join(STALE_REACTIONS)}")
 
 
 @dataclass
@@ -573,9 +582,15 @@ class DriveMaster:
             return Target.SWITCHED_ON                      # power stage off, brake holds
         if inputs.inhibit_flags & (INHIBIT_COMMAND_STALE | INHIBIT_TORQUE_OFF) and not (
                 self._state == DriveState.OPERATION_ENABLED and self._holding(now, inputs)):
-            # No torque to give: an enabled power stage would let gravity drop the board, so the
-            # brake holds until a fresh command (the controller's holding torque at least) arrives.
+            # No torque to give: the drive stops the crank itself and holds it, with the power stage
+            # on (halt, bit 8, on its 0x605D ramp), or quick-stops (0x605A), as configured; never a
+            # power-stage and brake cycle at every controller hiccup. A drive not yet powered stays
+            # off (the brake holds) until a fresh command arrives.
             # (CSP bridges a short stale spell by holding the last target: see _holding.)
+            if self._state == DriveState.OPERATION_ENABLED:
+                return Target.HALT if self.supervision.stale_reaction == "halt" else Target.QUICK_STOP
+            if self._state == DriveState.QUICK_STOP_ACTIVE and self.supervision.stale_reaction == "quick_stop":
+                return Target.QUICK_STOP
             return Target.SWITCHED_ON
         if self._mode_display != self.mode:
             self._waiting_for_mode = True                  # never enable before 0x6061 shows the mode

@@ -145,18 +145,18 @@ def test_csp_holds_the_last_target_through_a_stale_command_then_brakes():
     assert {c.velocity_offset for c in link.commands[-45:]} == {0}
     assert {c.torque_offset for c in link.commands[-45:]} == {SCALING.torque_per_mille(2.0)}
     later = cycles(master, 10, stale)
-    assert later[-1].controlword == 0x07                         # hold time over: brake
+    assert later[-1].controlword == 0x10F                        # hold time over: the stale reaction (halt)
     # CST never bridges a stale command.
     link, master = make(CST, command_hold_time=0.05)
     cycles(master, 3, CycleInput(torque=2.0, torque_allowed=True, inhibit_flags=0, stop_category=None))
-    assert cycles(master, 1, stale)[-1].controlword == 0x07
+    assert cycles(master, 1, stale)[-1].controlword == 0x10F
 
 
 def test_csp_without_a_position_target_is_no_command():
     link, master = make(CSP)
     outputs = cycles(master, 3, host(None, 0.0, 2.0, 1))
     assert master.last_output.commanded_torque == 0.0 and link.commands[-1].target_position == 0
-    assert outputs[-1].inhibit_flags & INHIBIT_COMMAND_STALE and outputs[-1].controlword == 0x07   # brake
+    assert outputs[-1].inhibit_flags & INHIBIT_COMMAND_STALE and outputs[-1].controlword == 0x10F   # halt
 
 
 def test_csv_sends_the_velocity_and_feedforward():

@@ -57,7 +57,7 @@ def test_the_second_description_has_other_units_and_pdo_layout():
     (lambda d: d["drive"].__setitem__("node_id", 200), "drive.node_id"),
     (lambda d: d["drive"].__setitem__("dcf", "missing.eds"), "drive.dcf"),
     (lambda d: d["drive"]["sdo"][4].__setitem__("value", "max_tork"), "drive.sdo[4].value"),
-    (lambda d: d["drive"]["sdo"].append({"index": 0x2345, "value": 1}), "drive.sdo[12]"),
+    (lambda d: d["drive"]["sdo"].append({"index": 0x2345, "value": 1}), "drive.sdo[11]"),
     (lambda d: d["drive"]["sdo"][0].__setitem__("requried", True), "drive.sdo[0].requried"),
     (lambda d: d["drive"]["tpdo"][2]["mapping"].pop(0), "drive.tpdo"),          # no velocity actual
     (lambda d: d["drive"]["tpdo"][1]["mapping"].append({"index": 0x6040}), "drive.tpdo.1.mapping"),  # > 64 bits

@@ -23,7 +23,7 @@ from swingboard_driver.driver_node import DriverNode
 pytestmark = pytest.mark.node
 EDS = str(pathlib.Path(__file__).resolve().parents[3] / "config" / "eds" / "swingboard_drive.eds")
 # Deadlines generous for this shared, noisy host (tests assert behaviour, not timing).
-ROBUST = dict(eds_file=EDS, rpdo_deadline=0.5, heartbeat_timeout_factor=10.0, stale_fault_cycles=500,
+ROBUST = dict(rpdo_deadline=0.5, heartbeat_timeout_factor=10.0, stale_fault_cycles=500,
               realtime_priority=20, joint_state_decimation=10)
 DYNAMICS = dynamics_plant_factory("", -1.0, 0.0).dynamics
 

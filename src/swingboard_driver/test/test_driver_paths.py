@@ -2,7 +2,7 @@
 ``candump_log`` may only name a file inside the run directory.
 
 Before: any string was taken for candump_log (the driver would write wherever it named) and a
-missing eds_file / linkage_config surfaced only when configure failed.
+missing EDS (now: drive_description) / linkage_config surfaced only when configure failed.
 """
 import os
 
@@ -24,7 +24,7 @@ def test_path_parameters_are_refused_at_set_time(ros_nodes, tmp_path):
     refused = {
         "candump_log": [str(outside), "../elsewhere.log", "link/elsewhere.log", "/etc/passwd", "fifo.log",
                         "nodir/x.log"],
-        "eds_file": [str(tmp_path / "missing.eds"), str(tmp_path)],
+        "drive_description": [str(tmp_path / "missing.yaml"), str(tmp_path), "no_such_drive.yaml", ""],
         "linkage_config": [str(tmp_path / "missing.yaml")],
     }
     for name, values in refused.items():
@@ -32,7 +32,8 @@ def test_path_parameters_are_refused_at_set_time(ros_nodes, tmp_path):
             result = driver.set_parameters([Parameter(name, value=value)])[0]
             assert not result.successful, f"{name}={value!r} accepted"
             assert name in result.reason, result.reason
-            assert driver.get_parameter(name).value == ""
+            default = "swingboard_emulated.yaml" if name == "drive_description" else ""
+            assert driver.get_parameter(name).value == default
     assert not outside.exists()
     for value in ("candump.log", str(run_dir / "bus.log")):
         result = driver.set_parameters([Parameter("candump_log", value=value)])[0]

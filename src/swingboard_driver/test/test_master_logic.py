@@ -95,11 +95,22 @@ def test_torque_only_when_allowed_and_enabled_and_clamped():
 
 
 @pytest.mark.parametrize("inhibit", [INHIBIT_COMMAND_STALE, INHIBIT_TORQUE_OFF])
-def test_no_command_to_apply_keeps_the_power_stage_off_so_the_brake_holds(inhibit):
+def test_no_command_to_apply_halts_without_a_power_stage_cycle(inhibit):
+    """Before: disable operation (0x07), i.e. the power stage and brake cycled at every stale
+    command. Now the drive halts (bit 8) and holds with the power stage on, or quick-stops."""
     link, master = make()
     run(master, 2)
     run(master, 1, replace(GO, torque_allowed=False, inhibit_flags=inhibit))
-    assert link.sent[-1] == (0x07, 0)                          # switched on, not enabled: brake on
+    assert link.sent[-1] == (0x10F, 0)                         # enable operation + halt, zero torque
+    run(master, 1)
+    assert link.sent[-1][0] == 0x0F                            # fresh again: the halt bit clears
+    link, master = make(stale_reaction="quick_stop")
+    run(master, 2)
+    run(master, 1, replace(GO, torque_allowed=False, inhibit_flags=inhibit))
+    assert link.sent[-1] == (0x02, 0)
+    link.state = DriveState.SWITCHED_ON                        # not powered: stays off, the brake holds
+    run(master, 1, replace(GO, torque_allowed=False, inhibit_flags=inhibit))
+    assert link.sent[-1] == (0x07, 0)
 
 
 def test_safety_stop_categories_select_the_controlword():
