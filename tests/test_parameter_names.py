@@ -29,6 +29,8 @@ def test_every_node_modelling_the_patient_load_calls_it_patient_load_mass_and_di
     ("safety_monitor", "patient_mass", "patient_load_mass"),
     ("safety_monitor", "patient_com_distance", "patient_load_distance"),
     ("driver", "head_load_mass", "patient_load_mass"),
+    ("driver", "encoder_increments_per_rev", "drive_description"),   # the drive's units: its description
+    ("driver", "gear_ratio", "drive_description"),
 ])
 def test_an_old_name_is_refused_with_the_new_one(ros_nodes, node_name, old, new):
     with pytest.raises(ValueError, match=f"parameter {old} is now {new}"):
