@@ -296,6 +296,8 @@ class EmulatedDrive:
             variable = entry[subindex] if hasattr(entry, "subindices") else entry
             self.node.data_store.setdefault(index, {})[subindex] = variable.encode_raw(raw)
         self._supported_modes = self.node.sdo[0x6502].raw if 0x6502 in od else 0
+        polarity = self.node.sdo[0x607E].raw if 0x607E in od else 0
+        self.model.polarity_reversed = bool(polarity & 0x80) != self._emulated.motor_reversed
 
     # -- object dictionary hooks --------------------------------------------------------------
     def _on_read(self, index, subindex, od):
