@@ -264,20 +264,19 @@ class CanOpenLink:
         device_type = drive_config.read(self.node, 0x1000, 0, "device type")
         if device_type & 0xFFFF != 402:
             raise LinkError(f"drive {self.settings.drive_node_id} is not a CiA 402 device (0x1000 = 0x{device_type:08X})")
-        zero = self.description.crank_zero
-        if zero.method == "homing":                          # never run the bed on an unknown crank zero
-            raise drive_config.ConfigureError(
-                f"crank_zero.method homing (0x6098 = {zero.homing_method}) is not run by this driver yet; "
-                "describe the crank zero as method: offset (the position value at crank angle 0)")
-        drive_config.check_modes(self.node, self.description, (self.settings.mode,))
+        homing = (drive_config.HOMING_MODE,) if self.description.crank_zero.method == "homing" else ()
+        drive_config.check_modes(self.node, self.description, (self.settings.mode,) + homing)
         drive_config.check_mode_mapping(self.description, self.settings.mode)
         self.scaling = drive_config.read_units(self.node, self.description)
 
     def _configure_objects(self):
-        """The description's SDO writes (read back), then the drive-law objects the driver derives
+        """Homing when the description's crank zero says so (before the mode of operation is
+        written), the description's SDO writes (read back), then the drive-law objects the driver derives
         from its parameters (:func:`drive_objects`, those the description does not write itself),
         then the polarity 0x607E."""
         s = self.settings
+        if self.description.crank_zero.method == "homing":
+            drive_config.run_homing(self.node, self.description)
         crank_angle = None
         if callable(s.position_limits):
             crank_angle = self.scaling.crank_angle(drive_config.read(self.node, 0x6064, 0, "position actual value"))

@@ -16,10 +16,12 @@ leaves pre-operational and is never enabled.
 from __future__ import annotations
 
 import math
+import time
 
 from canopen.objectdictionary import ODVariable
 from canopen.sdo.exceptions import SdoAbortedError, SdoCommunicationError
 
+from .cia402 import DriveState, state_from_statusword
 from .drive_description import DERIVED_VALUES, DriveDescription
 from .units import DriveScaling, UnitsError, describe_si_unit, scaling_from_factor_group
 
@@ -236,3 +238,63 @@ def write_polarity(node, description: DriveDescription) -> list[str]:
     if value:
         raise ConfigureError(problem)
     return [problem + " (normal polarity: configure goes on)"] if "lacks" not in problem and "EDS" not in problem else []
+
+
+HOMING_MODE = 6
+HOMING_ON_CURRENT_POSITION = (35, 37)
+SW_HOMING_ATTAINED, SW_HOMING_ERROR, SW_TARGET_REACHED = 1 << 12, 1 << 13, 1 << 10
+
+
+def run_homing(node, description: DriveDescription, poll: float = 0.005):
+    """CiA 402 homing at configure (``crank_zero.method: homing``), by SDO before NMT start:
+    0x6098 and 0x607C written, 0x6060 = 6, the power stage walked to Operation enabled by
+    controlword, bit 4 raised, then waited for homing attained (statusword bits 12 and 10) within
+    ``crank_zero.timeout`` s; the drive is disabled again afterwards, also on failure. Only the
+    methods on the current position (35, 37) are run: they do not move the crank.
+
+    Raises
+    ------
+    ConfigureError
+        Naming 0x6098 (method not run, homing error, timeout) or the refused object.
+    """
+    zero = description.crank_zero
+    if zero.homing_method not in HOMING_ON_CURRENT_POSITION:
+        raise ConfigureError(f"0x6098 (homing method) = {zero.homing_method}: this driver runs only the homing "
+                             f"methods on the current position {HOMING_ON_CURRENT_POSITION} (no motion at configure)")
+    for index, value, name in ((0x6098, zero.homing_method, "homing method"), (0x607C, zero.home_offset, "home offset"),
+                               (0x6060, HOMING_MODE, "modes of operation")):
+        problem = _write_checked(node, index, 0, value, name)
+        if problem:
+            raise ConfigureError(problem)
+    try:
+        for word, wanted in ((0x06, DriveState.READY_TO_SWITCH_ON), (0x07, DriveState.SWITCHED_ON),
+                             (0x0F, DriveState.OPERATION_ENABLED)):
+            _controlword(node, word)
+            _wait(node, lambda sw, wanted=wanted: state_from_statusword(sw) == wanted, zero.timeout,
+                  f"0x6041 (statusword) did not reach {wanted.name} for homing")
+        _controlword(node, 0x1F)                              # bit 4: start homing
+        statusword = _wait(node, lambda sw: sw & SW_HOMING_ERROR or (sw & SW_HOMING_ATTAINED and sw & SW_TARGET_REACHED),
+                           zero.timeout, f"0x6098 (homing method {zero.homing_method}): homing not attained "
+                           f"within {zero.timeout} s")
+        if statusword & SW_HOMING_ERROR:
+            raise ConfigureError(f"0x6098 (homing method {zero.homing_method}): the drive reports a homing error "
+                                 f"(0x6041 = 0x{statusword:04X})")
+    finally:
+        _controlword(node, 0x00)                              # disable voltage: the brake holds again
+
+
+def _controlword(node, word):
+    problem = _write_checked(node, 0x6040, 0, word, "controlword")
+    if problem and "reads back" not in problem:
+        raise ConfigureError(problem)
+
+
+def _wait(node, done, timeout, text, poll=0.005):
+    deadline = time.monotonic() + timeout
+    while True:
+        statusword = read(node, 0x6041, 0, "statusword")
+        if done(statusword):
+            return statusword
+        if time.monotonic() > deadline:
+            raise ConfigureError(f"{text} (0x6041 = 0x{statusword:04X})")
+        time.sleep(poll)

@@ -58,6 +58,7 @@ from .pdo import RxCommand, Tpdo1, Tpdo2
 from .units import DriveScaling, wrap_int32
 
 POWERED = (DriveState.OPERATION_ENABLED, DriveState.QUICK_STOP_ACTIVE)
+HOMING_MODE = 6
 EMCY_OVER_SPEED = 0x8400           # velocity/speed controller: motor speed beyond the limit
 EMCY_FOLLOWING_ERROR = 0x8611
 EMCY_POSITION_LIMIT = 0x8612       # reference / software position limit
@@ -125,6 +126,8 @@ class DriveModelConfig:
     halt_option: int = 1                # 0x605D
     fault_reaction_option: int = 0      # 0x605E
     profile_deceleration: float = 0.0   # 0x6084 in acceleration units (0: the 0x6085 ramp)
+    homing_method: int = 0              # 0x6098 (35, 37: on the current position)
+    home_offset: int = 0                # 0x607C, position units
 
 
 class DriveModel:
@@ -174,6 +177,8 @@ class DriveModel:
         self.warning = False                       # statusword bit 7
         self.internal_limit = False                # statusword bit 11
         self.halted = False                        # halt reached standstill: statusword bit 10
+        self.homing_attained = False               # homing mode: statusword bits 12 and 10
+        self.homing_error = False                  # homing mode: statusword bit 13
         self._integral = 0.0                       # N*m, the velocity loop's integral
         self._demand_clamped = 0                   # +1 / -1 while 0x6080 clamps the velocity demand
         self._following_since: float | None = None
@@ -231,6 +236,10 @@ class DriveModel:
             config.fault_reaction_option = value
         elif index == 0x6084:
             config.profile_deceleration = float(value)
+        elif index == 0x6098:
+            config.homing_method = value
+        elif index == 0x607C:
+            config.home_offset = value
         elif index == 0x60C2 and subindex in (1, 2):
             mantissa, exponent = config.interpolation_raw
             config.interpolation_raw = (value, exponent) if subindex == 1 else (mantissa, value)
@@ -283,8 +292,37 @@ class DriveModel:
 
     def statusword(self) -> int:
         follows = self.state == DriveState.OPERATION_ENABLED and self.mode_display in CYCLIC_MODES and not self.halted
-        return statusword_for(self.state, follows, warning=self.warning, target_reached=self.halted,
+        word = statusword_for(self.state, follows, warning=self.warning, target_reached=self.halted,
                               internal_limit=self.internal_limit)
+        if self.mode_display == HOMING_MODE:
+            word |= (0x1400 if self.homing_attained else 0) | (0x2000 if self.homing_error else 0)
+        return word
+
+    def step_state(self):
+        """A controlword written by SDO (pre-operational: no SYNC, so no time passes): the state
+        transition and homing at once."""
+        before = self.state
+        self.state = drive_transition(self.state, self.controlword, self._previous_controlword,
+                                      self.fault_cause_present)
+        if self.safe_torque_off and self.state == DriveState.OPERATION_ENABLED and before != self.state:
+            self.state = before
+        if self.state != DriveState.OPERATION_ENABLED and self.mode_display != self.config.mode_of_operation:
+            self.mode_display = self.config.mode_of_operation
+        self._homing_step()
+        self._previous_controlword = self.controlword
+
+    def _homing_step(self):
+        """Homing mode, Operation enabled, a rising bit 4: methods 35/37 take the current position as
+        the home offset 0x607C (no motion); other methods are a homing error here."""
+        start = self.controlword & 0x10 and not self._previous_controlword & 0x10
+        if self.mode_display != HOMING_MODE or self.state != DriveState.OPERATION_ENABLED or not start:
+            return
+        if self.config.homing_method in (35, 37):
+            delta = self.config.home_offset - self._position_actual()
+            self.position_offset += -delta if self.polarity_reversed else delta
+            self.homing_attained, self.homing_error = True, False
+        else:
+            self.homing_attained, self.homing_error = False, True
 
     @property
     def fault_cause_present(self) -> bool:

@@ -308,6 +308,10 @@ class EmulatedDrive:
         check_write(index, subindex, value, self._supported_modes)   # SdoAbortedError: refused, not stored
         if index == 0x607E:
             self.model.polarity_reversed = bool(value & 0x80) != self._emulated.motor_reversed
+        elif index == 0x6040:                              # a controlword by SDO (homing at configure)
+            with self._lock:
+                self.model.write_rpdo(value, self.model.command)
+                self.model.step_state()
         elif self.model.write_object(index, subindex, value):
             pass                                           # a drive-law object (DriveModel)
         elif index == 0x1016 and subindex == 1:

@@ -259,15 +259,24 @@ def test_bus_error_frames_are_reported_and_bus_off_latches(sim_bed):
     assert wait_for(lambda: bed.output.commanded_torque == 0.0)
 
 
-def test_a_homing_crank_zero_is_refused_until_homing_is_run(stacks):
-    def homing(drive):
-        drive["crank_zero"] = {"method": "homing", "homing_method": 37}
-    from canopen import import_od
-    master = described(DEFAULT)
-    od = import_od(master.eds_path)
-    if 0x6098 not in od:                                       # the shipped EDS has no homing objects
-        with pytest.raises(Exception, match="drive.crank_zero"):
-            described(DEFAULT, homing)
-        return
-    error, _ = stacks(described(DEFAULT, homing), described(DEFAULT))
-    assert error and "homing" in error, error
+def homing(method, offset=0):
+    def edit(drive):
+        drive["crank_zero"] = {"method": "homing", "homing_method": method, "home_offset": offset}
+        drive["emulation"] = {"position_at_crank_zero": 555555}   # the encoder's own zero is elsewhere
+    return edit
+
+
+def test_homing_on_the_current_position_sets_the_crank_zero(sim_bed):
+    """Crank zero by CiA 402 homing at configure (0x6098 = 37): the crank rests at its zero mark and
+    the encoder reads 555555 there; after configure the master reads angle 0, then the motion."""
+    bed = sim_bed(description=described(DEFAULT, homing(37)))
+    assert wait_for(lambda: bed.output is not None and bed.output.has_feedback)
+    assert bed.output.crank_angle == pytest.approx(0.0, abs=1e-4)          # 555555 increments = 2.66 rad unhomed
+    assert bed.drive.state == DriveState.SWITCH_ON_DISABLED and bed.drive.mode_display == 10
+    bed.enable()
+    assert wait_for(lambda: abs(bed.output.crank_angle - bed.drive.crank_angle) < 2e-3)
+
+
+def test_a_homing_method_that_would_move_the_crank_is_refused_naming_0x6098(stacks):
+    error, _ = stacks(described(DEFAULT, homing(1)), described(DEFAULT, homing(1)))
+    assert error and "0x6098" in error, error
