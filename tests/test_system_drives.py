@@ -20,7 +20,7 @@ def test_a_session_on_the_vendor_style_drive_description(bed, read_bag):
 
     bag = read_bag(session.run_dir)
     board_angles = [math.degrees(m.board_angle) for _, m in bag[names.BOARD_STATE]]
-    assert max(board_angles) > 9.5 and min(board_angles) < -9.5      # the range reached, in the right sense
+    assert max(board_angles) > 7.5 and min(board_angles) < -7.5      # cycle 1's 8/8 deg reached, in the right sense
     levels = [m.level for _, m in bag[names.SAFETY_STATUS]]
     assert SafetyStatus.LEVEL_STOP not in levels[levels.index(SafetyStatus.LEVEL_OK):]
     assert not any(m.fault_flags for _, m in bag[names.BOARD_STATE])
