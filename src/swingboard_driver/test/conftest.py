@@ -50,7 +50,7 @@ class SimBed:
                                                  **node_id, **TEST_LINK)
         options = BackendOptions(backend=backend, eds_path=description.eds_path if description else EDS,
                                  initial_crank_angle=initial_crank_angle, realtime_priority=realtime_priority,
-                                 description=description)
+                                 **({"description": description} if description else {}))
         self.stack = open_stack(options, self.settings, self.scaling, self.make_plant)
         try:
             self.stack.link.configure()

@@ -1,10 +1,11 @@
 """CiA 402 conformance of the master against a scripted drive (no threads, exact times): fault
 reset only from Fault, the post-reset check by time, recover judged over a window, EMCY classes,
-bus state. Each case failed on the master before issue 14."""
+bus state. Each case failed on the master before issue 14 (names new since are imported in the
+tests, so they fail one by one there)."""
 import pytest
 
 from swingboard_driver import pdo
-from swingboard_driver.can_link import Feedback, decode_error_frame
+from swingboard_driver.can_link import Feedback
 from swingboard_driver.cia402 import CW_FAULT_RESET, DriveState, statusword_for
 from swingboard_driver.faults import Fault
 from swingboard_driver.master import CycleInput, DriveMaster, Supervision
@@ -51,7 +52,7 @@ class ScriptedDrive:
     def take_feedback(self):
         if not self.answer:
             return None
-        statusword = statusword_for(self.state, warning=self.warning)
+        statusword = statusword_for(self.state) | (0x80 if self.warning else 0)     # bit 7: warning
         return Feedback(pdo.Tpdo1(statusword, 0, 0), pdo.Tpdo2(0, 0x2310 if self.state >= 6 else 0, 10), 0.0)
 
     def take_events(self):
@@ -175,6 +176,7 @@ def test_an_undecided_emcy_latches_after_the_decision_time():
 
 
 def test_bus_state_is_reported_and_bus_off_latches():
+    from swingboard_driver.can_link import decode_error_frame     # new in issue 14: imported here
     bed = Bed(ScriptedDrive())
     bed.run(0.01)
     bed.drive.events.append(("bus",) + decode_error_frame(0x04, bytes([0, 0x20, 0, 0, 0, 0, 0, 0])))

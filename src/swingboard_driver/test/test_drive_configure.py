@@ -12,7 +12,6 @@ import yaml
 from swingboard_driver.backends import BackendOptions, dynamics_plant_factory, open_stack
 from swingboard_driver.can_link import LinkError, LinkSettings
 from swingboard_driver.cia402 import DriveState
-from swingboard_driver.drive_description import load_description, parse_description
 from swingboard_driver.master import INHIBIT_SAFETY_NOT_OK
 from swingboard_driver.pdo import NMT_OPERATIONAL
 
@@ -35,6 +34,7 @@ SHIPPED = sorted(DRIVES.glob("*.yaml"))
 
 @pytest.mark.parametrize("path", SHIPPED, ids=lambda p: p.stem)
 def test_master_runs_the_emulated_drive_configured_from_each_description(sim_bed, path):
+    from swingboard_driver.drive_description import load_description     # new in issue 14: imported here
     description = load_description(str(path))
     bed = sim_bed(description=description, initial_crank_angle=0.3)
     bed.enable()
@@ -64,6 +64,7 @@ VENDOR = DRIVES / "vendor_mrpm.yaml"
 
 def described(path, edit=None):
     """A description parsed from ``path`` after ``edit(drive_section)``."""
+    from swingboard_driver.drive_description import parse_description
     doc = copy.deepcopy(yaml.safe_load(pathlib.Path(path).read_text()))
     if edit:
         edit(doc["drive"])
