@@ -153,6 +153,13 @@ class SafetyMonitorNode(Node):
         self._published = None  # (level, category, latched) last published
         self._lock = threading.RLock()
 
+        # Before the intake thread exists (it inherits the policy) and before any input is judged.
+        self.priority = None
+        if raise_priority:   # the monitor's own process only (never a test process hosting the node)
+            self.priority = raise_process_priority(base["realtime_priority"], base["priority_nice"])
+            (self.get_logger().info if self.priority.above_normal else self.get_logger().warning)(
+                self.priority.text)
+            self._events_publisher.publish(String(data=f"{names.SAFETY_MONITOR}: {self.priority.text}"))
         # The 1 kHz inputs: no executor runs them; the intake thread takes their messages.
         intake = TakenByThread()
         self._inputs = [(self.create_subscription(kind, topic, taken_by_thread, qos.CONTROL,
@@ -175,12 +182,6 @@ class SafetyMonitorNode(Node):
         self._intake_thread = threading.Thread(target=self._take_loop, args=(base["intake_period"],),
                                                name="safety-intake", daemon=True)
         self._intake_thread.start()
-        self.priority = None
-        if raise_priority:   # the monitor's own process only (never a test process hosting the node)
-            self.priority = raise_process_priority(base["realtime_priority"], base["priority_nice"])
-            (self.get_logger().info if self.priority.above_normal else self.get_logger().warning)(
-                self.priority.text)
-            self._events_publisher.publish(String(data=f"{names.SAFETY_MONITOR}: {self.priority.text}"))
 
     def destroy_node(self):
         self._stop_intake.set()

@@ -127,8 +127,11 @@ def test_monitor_runs_above_the_control_nodes_and_counts_its_own_stall_as_a_faul
     assert spin(executor, lambda: bool(status) and status[-1].level == SafetyStatus.LEVEL_OK, 30.0), \
         pathlib.Path(monitor.log_path).read_text()[-2000:]
 
-    log = pathlib.Path(monitor.log_path).read_text()
-    granted = [line for line in log.splitlines() if "priority:" in line]
+    granted, deadline = [], time.monotonic() + 10.0
+    while not granted and time.monotonic() < deadline:     # the log file is written by the process
+        log = pathlib.Path(monitor.log_path).read_text()
+        granted = [line for line in log.splitlines() if "priority:" in line]
+        time.sleep(0.05)
     assert granted, log[-2000:]
     policies = _thread_policies(monitor.pid)
     assert len(policies) > 1                              # the intake thread and DDS threads too
