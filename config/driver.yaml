@@ -38,7 +38,7 @@ driver:
     emcy_decision_time: 0.01     # s, an EMCY waits this long for the statusword to say fault or warning
     stale_reaction: halt         # halt (bit 8, drive holds powered) | quick_stop, on a stale/torque-off command
     quick_stop_deceleration: 4.0 # rad/s^2 at the crank
-    drive_mode: cst              # csp (the drive closes position + velocity loops; the node default) | cst (host FF+PID, the paper's scheme) | csv. The shipped bed stays on cst until the system session test is shown to pass in csp (docs/driver.md)
+    drive_mode: csp              # csp (the drive closes position + velocity loops on the host's target, velocity and torque feed-forward) | cst (host FF+PID, the paper's scheme) | csv
     position_loop_gain: 20.0     # 1/s, the drive's position loop (0x60FB:1)
     velocity_loop_gain: 15.0     # N*m/(rad/s) at the crank, the drive's velocity loop (0x60F9:1 at the motor = / gear_ratio^2)
     velocity_loop_integral_time: 0.05  # s (0x60F9:2)
@@ -46,9 +46,10 @@ driver:
     following_error_timeout: 0.02 # s (0x6066)
     position_limit_min: 0.0      # rad at the crank, software position limits 0x607D (min >= max = off)
     position_limit_max: 0.0
-    board_limit_flexion_deg: 0.0   # 0x607D from the board envelope (session range + margin) on the current stroke; 0 = off
-    board_limit_extension_deg: 0.0 #   (off here: a full-swing session rotates the crank)
-    command_hold_time: 0.5       # s, CSP: hold the last target through a late host, then the brake
+    board_limit_flexion_deg: 23.0  # 0x607D from the board envelope on the crank's stroke: the session's range (trajectory_generator
+    board_limit_extension_deg: 25.0 #   20/22 deg) + 3 deg (the monitor's board_range_margin); 0 = off (full swing: the crank rotates)
+    command_hold_time: 0.5       # s, CSP: a late host: the target comes to rest (at quick_stop_deceleration) and is held, then the brake
+    command_join_time: 0.1       # s, CSP: the first target after a stale spell (or on enable) joins the target sent, critically damped
     command_timeout: 0.02        # s
     safety_timeout: 0.1          # s
     setpoint_timeout: 0.05       # s

@@ -12,3 +12,9 @@ trajectory_generator:
     cycles: 20
     warmup_start_fraction: 0.6
     range_step_deg: 3.0
+# The full swing rotates the crank: the drive's software position limits (0x607D, from the board
+# envelope of the default head range) must be off.
+driver:
+  ros__parameters:
+    board_limit_flexion_deg: 0.0
+    board_limit_extension_deg: 0.0

@@ -128,6 +128,8 @@ SPECS = [
     ParameterSpec("board_limit_extension_deg", 0.0, "deg, ... and above minus this extension", 0.0, 90.0),
     ParameterSpec("command_hold_time", 0.5, "s, CSP: the drive holds the last target this long when the "
                   "TorqueCommand goes stale (a late host), then the brake; 0 = the brake at once", 0.0, 5.0),
+    ParameterSpec("command_join_time", 0.1, "s, CSP: time constant of the critically damped join of the first "
+                  "target after a stale spell or on enable to the target sent (no lunge; 0 = jump)", 0.0, 2.0),
     ParameterSpec("command_timeout", 0.02, "s, a TorqueCommand older than this gives zero torque", 0.001, 1.0),
     ParameterSpec("safety_timeout", 0.1, "s, a SafetyStatus older than this (or not advancing) = no torque",
                   0.005, 5.0),
@@ -856,7 +858,9 @@ def supervision(v: dict) -> Supervision:
                        command_hold_time=v["command_hold_time"],
                        fault_reaction_timeout=v["fault_reaction_timeout"], reset_check_time=v["reset_check_time"],
                        recover_window=v["recover_window"], emcy_decision_time=v["emcy_decision_time"],
-                       stale_reaction=v["stale_reaction"])
+                       stale_reaction=v["stale_reaction"],
+                       hold_deceleration=v["quick_stop_deceleration"], join_time=v["command_join_time"])
+
 
 
 def _seconds(stamp) -> float:

@@ -16,8 +16,14 @@ every command):
   transport latency from the host does not lag the target. A new target farther than
   ``following_window`` from the measured crank angle is refused (FOLLOWING_ERROR, quick stop).
   When the command goes stale
-  while everything else is fine, the drive holds the last target (velocity offset 0, the last
-  torque feed-forward) for up to ``command_hold_time``, then the brake takes over.
+  while everything else is fine, the target comes to rest from where it was at
+  ``hold_deceleration`` (a smooth stop, the last torque feed-forward) and is held there for up to
+  ``command_hold_time`` from the last fresh command, then the brake takes over. The first command
+  after a stale spell or after not commanding (enable) is joined without a jump: the difference
+  between the target sent and the new command's decays critically damped with ``join_time``
+  (position and velocity continuous), so a late host never makes the drive lunge. (A host stall on
+  wall time stopped the target dead and then jumped it to the reference: a velocity step of the
+  drive's loop at both ends, which on a loaded host tripped the monitor's board acceleration limit.)
 * CSV (9): ``0x60B1 = v`` and ``0x60B2 = torque``; the drive closes the velocity loop.
 
 While the drive is not enabled the target position is the actual one, so enabling is bumpless. Requests from other
@@ -109,6 +115,12 @@ class Supervision:
     stale_reaction : str
         A stale (or torque-off) command while enabled: "halt" (bit 8, the drive holds powered)
         or "quick_stop" (0x605A).
+    hold_deceleration : float
+        rad/s^2 at the crank, CSP: the target's velocity ramps down at this rate while the command
+        is stale (the quick-stop deceleration by default).
+    join_time : float
+        s, CSP: time constant of the critically damped join of a new command's target to the
+        target sent (after a stale spell or on enable); 0 = jump to it.
     """
 
     max_torque: float = 34.0
@@ -127,6 +139,8 @@ class Supervision:
     recover_window: float = 0.1
     emcy_decision_time: float = 0.01
     stale_reaction: str = "halt"
+    hold_deceleration: float = 4.0
+    join_time: float = 0.1
 
     def __post_init__(self):
         if self.stale_reaction not in STALE_REACTIONS:
@@ -211,6 +225,9 @@ class DriveMaster:
         self._since_command = 0                  # SYNCs since it arrived
         self._last_given: float | None = None    # when a fresh command was last applied (CSP hold)
         self._hold: tuple[float, float] | None = None   # (position, torque) to hold on a stale command
+        self._sent: tuple[float, float] | None = None   # CSP target (rad) and velocity (rad/s) last sent
+        self._join = (0.0, 0.0)                  # CSP: (offset rad, its rate rad/s) still to decay
+        self._joining = True                     # the next new command joins from the target sent
         self._crank_velocity = 0.0
         self._crank_acceleration = 0.0
         self._measured_torque = 0.0
@@ -299,6 +316,7 @@ class DriveMaster:
             return RxCommand(target_position=actual, target_torque=raw), scaling.crank_torque(raw) if give else 0.0, \
                 math.nan, 0.0
         csp = self.mode == MODE_CYCLIC_SYNCHRONOUS_POSITION
+        period = self.cycle_period
         if give and (inputs.target_crank_angle is not None or not csp):
             if inputs.command_serial != self._serial:       # a new host command: interpolate from it
                 self._serial = inputs.command_serial
@@ -306,32 +324,71 @@ class DriveMaster:
                     self._latch(Fault.FOLLOWING_ERROR, f"CSP target {inputs.target_crank_angle:.3f} rad is "
                                 f"{inputs.target_crank_angle - self._crank_angle:+.3f} rad from the measured crank "
                                 f"angle, beyond the window {self.supervision.following_window:.3f} rad", now)
+                    self._forget()
                     return RxCommand(target_position=actual), 0.0, math.nan, 0.0
                 self._base = (inputs.target_crank_angle if csp else self._crank_angle,
                               inputs.target_crank_velocity, max(-limit, min(limit, inputs.torque)))
                 # The target is the reference at the command's stamp: start the interpolation
                 # where it is now (transport latency compensated, at most the command timeout).
-                self._since_command = min(round(inputs.command_age / self.cycle_period), MAX_LEAD_CYCLES)
+                self._since_command = min(round(inputs.command_age / period), MAX_LEAD_CYCLES)
+                if csp and self._joining and self._sent is not None:
+                    base, velocity, _ = self._base
+                    position = base + velocity * self._since_command * period
+                    sent, sent_velocity = self._sent
+                    self._join = (sent + sent_velocity * period - position, sent_velocity - velocity)
+                self._joining = False
             else:
                 self._since_command += 1
             position, velocity, torque = self._base
-            position += velocity * self._since_command * self.cycle_period
+            position += velocity * self._since_command * period
+            if csp:
+                offset, rate = self._decay_join()
+                position, velocity = position + offset, velocity + rate
             self._hold, self._last_given = (position, torque), now
         elif enabled and self._holding(now, inputs):
-            (position, torque), velocity = self._hold, 0.0
+            # A stale command: the target comes to rest smoothly from where it was, then stays.
+            position, velocity = self._sent
+            speed = max(0.0, abs(velocity) - self.supervision.hold_deceleration * period)
+            velocity = math.copysign(speed, velocity)
+            position += velocity * period
+            torque = self._hold[1]
+            self._hold, self._joining, self._join = (position, torque), True, (0.0, 0.0)
         else:
             # Not commanding: the target is where the drive is (enabling is bumpless), with the
             # host's torque as the feed-forward the drive starts from.
-            self._hold, self._serial = None, None
-            position, velocity = self._crank_angle, 0.0
+            self._forget()
+            self._sent = (self._crank_angle, 0.0)
             torque = max(-limit, min(limit, inputs.torque)) if not self.faults else 0.0
             raw = RxCommand(target_position=actual, torque_offset=scaling.torque_per_mille(torque))
             return raw, 0.0, math.nan, 0.0
+        if csp:
+            self._sent = (position, velocity)
         raw_torque = scaling.torque_per_mille(torque)
         command = RxCommand(target_position=wrap_int32(round(scaling.position_increments(position))) if csp else actual,
                             velocity_offset=round(scaling.velocity_increments(velocity)),
                             torque_offset=raw_torque)
         return command, scaling.crank_torque(raw_torque), position if csp else math.nan, velocity
+
+    def _forget(self):
+        """No command being interpolated: the next one joins from the target sent."""
+        self._hold, self._serial, self._joining, self._join = None, None, True, (0.0, 0.0)
+
+    def _decay_join(self) -> tuple[float, float]:
+        """One SYNC of the critically damped decay of the join offset; returns (offset, rate)."""
+        offset, rate = self._join
+        tau, dt = self.supervision.join_time, self.cycle_period
+        if tau <= 0.0 or (offset == 0.0 and rate == 0.0):
+            self._join = (0.0, 0.0)
+            return self._join
+        # Exact step of x'' = -x/tau^2 - 2x'/tau (stable for any dt).
+        decay = math.exp(-dt / tau)
+        a, b = offset, rate + offset / tau                 # x(t) = (a + b t) e^(-t/tau)
+        offset = (a + b * dt) * decay
+        rate = (b - (a + b * dt) / tau) * decay
+        if abs(offset) < 1e-9 and abs(rate) < 1e-9:
+            offset = rate = 0.0
+        self._join = (offset, rate)
+        return self._join
 
     def _holding(self, now: float, inputs: CycleInput) -> bool:
         """CSP: a stale host command (and nothing else wrong) is bridged by holding the last target."""

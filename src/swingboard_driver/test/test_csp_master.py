@@ -51,8 +51,9 @@ class ModeLink:
 
 
 def make(mode, link_mode=None, **limits):
+    """The scripted link and a master; the CSP join is off unless asked (exact mapping)."""
     link = ModeLink(mode if link_mode is None else link_mode)
-    master = DriveMaster(link, SCALING, Supervision(**limits), PERIOD, mode=mode)
+    master = DriveMaster(link, SCALING, Supervision(**{"join_time": 0.0, **limits}), PERIOD, mode=mode)
     master.request("enable")
     return link, master
 
@@ -134,15 +135,20 @@ def test_master_never_enables_before_the_mode_display_shows_its_mode():
     assert link.sent[-1][0] == 0x0F
 
 
-def test_csp_holds_the_last_target_through_a_stale_command_then_brakes():
-    link, master = make(CSP, command_hold_time=0.05)
+def test_csp_stale_command_brings_the_target_to_rest_holds_it_then_the_stale_reaction():
+    link, master = make(CSP, command_hold_time=0.05, hold_deceleration=100.0)
     cycles(master, 3, host(0.1, 1.0, 2.0, 1))
-    last = link.commands[-1].target_position
+    last, inc = link.commands[-1].target_position, SCALING.increments_per_crank_rad
     stale = CycleInput(torque=0.0, torque_allowed=False, inhibit_flags=INHIBIT_COMMAND_STALE, stop_category=None)
     held = cycles(master, 45, stale)
     assert all(o.controlword == 0x0F for o in held)              # still enabled, holding
-    assert {c.target_position for c in link.commands[-45:]} == {last}
-    assert {c.velocity_offset for c in link.commands[-45:]} == {0}
+    velocities = [c.velocity_offset for c in link.commands[-45:]]
+    # 1 rad/s down at 100 rad/s^2: 10 SYNCs of ramp, then at rest.
+    assert velocities == sorted(velocities, reverse=True) and velocities[9:] == [0] * 36
+    targets = [c.target_position for c in link.commands[-45:]]
+    assert targets == sorted(targets) and len(set(targets[9:])) == 1    # no jump, then still
+    # Stopping distance v^2 / 2a (+ one SYNC of the discrete ramp).
+    assert (targets[-1] - last) / inc == pytest.approx(1.0 ** 2 / (2 * 100.0), abs=1.0 * PERIOD)
     assert {c.torque_offset for c in link.commands[-45:]} == {SCALING.torque_per_mille(2.0)}
     later = cycles(master, 10, stale)
     assert later[-1].controlword == 0x10F                        # hold time over: the stale reaction (halt)
@@ -150,6 +156,24 @@ def test_csp_holds_the_last_target_through_a_stale_command_then_brakes():
     link, master = make(CST, command_hold_time=0.05)
     cycles(master, 3, CycleInput(torque=2.0, torque_allowed=True, inhibit_flags=0, stop_category=None))
     assert cycles(master, 1, stale)[-1].controlword == 0x10F
+
+
+def test_csp_a_command_after_a_stale_spell_is_joined_without_a_jump():
+    """After a late host the new target (the reference has moved on) is joined from the target sent,
+    continuous in position and velocity, and reached within a few join times."""
+    link, master = make(CSP, command_hold_time=0.5, hold_deceleration=4.0, join_time=0.05)
+    inc = SCALING.increments_per_crank_rad
+    cycles(master, 3, host(0.0, 0.0, 0.0, 1))                     # at rest at the crank (0)
+    stale = CycleInput(torque=0.0, torque_allowed=False, inhibit_flags=INHIBIT_COMMAND_STALE, stop_category=None)
+    cycles(master, 100, stale)
+    held = link.commands[-1].target_position
+    cycles(master, 1000, host(0.05, 0.0, 0.0, 2))                # 0.05 rad on: the host is back
+    targets = [c.target_position / inc for c in link.commands[-1000:]]
+    steps = [b - a for a, b in zip([held / inc] + targets, targets)]
+    assert max(abs(step) for step in steps) < 0.05 * PERIOD / 0.05      # never faster than d / tau
+    assert targets == sorted(targets)                            # critically damped: no overshoot
+    assert targets[-1] == pytest.approx(0.05, abs=1.0 / inc)     # and there in the end
+    assert not master.faults
 
 
 def test_csp_without_a_position_target_is_no_command():
@@ -176,7 +200,7 @@ def test_cst_sends_the_torque_to_0x6071():
 
 @pytest.mark.parametrize("backend", ["plant", "sim_can"])
 def test_csp_closed_loop_tracks_a_host_reference_at_a_quarter_of_the_sync_rate(backend):
-    """The real master and the emulated drive in CSP (stepped here SYNC by SYNC, no cyclic thread):
+    """The real master and the emulated drive in CSP (stepped here SYNC by SYNC in lockstep):
     a host at 250 Hz sends the reference with velocity and model torque; the drive tracks it."""
     make_plant = dynamics_plant_factory("", -1.0, 0.0)
     dynamics = make_plant.dynamics
@@ -193,7 +217,7 @@ def test_csp_closed_loop_tracks_a_host_reference_at_a_quarter_of_the_sync_rate(b
         drive = stack.emulator.model if stack.emulator else stack.link.model
         w, amplitude = 2 * math.pi * 0.5, 0.2
         errors, inputs = [], None
-        import time
+        stack.begin_lockstep(0.0)                                # sim_can: the cycle steps the drive
         for k in range(3000):
             t = k * PERIOD
             if k % 4 == 0:                                       # the host's period: 4 SYNCs
@@ -203,10 +227,7 @@ def test_csp_closed_loop_tracks_a_host_reference_at_a_quarter_of_the_sync_rate(b
                 qdd = -move * amplitude * w * w * math.sin(w * t)
                 inputs = host(q, qd, dynamics.inverse_dynamics(q, qd, qdd).total, k)
             master.cycle(t, inputs)
-            if stack.emulator:                                   # let the drive answer this SYNC
-                deadline = time.monotonic() + 1.0
-                while stack.link._fresh is None and time.monotonic() < deadline:
-                    time.sleep(0.0001)
+            stack.after_cycle(t)
             if k > 1000:
                 errors.append(drive.crank_angle - (start + amplitude * math.sin(w * t)))
         assert not master.faults, master.faults.texts()

@@ -12,7 +12,7 @@ from swingboard_driver.board import crank_limits_for_board_envelope
 from swingboard_driver.can_link import LinkSettings
 from swingboard_driver.cia402 import (MODE_CYCLIC_SYNCHRONOUS_POSITION as CSP,
                                       MODE_CYCLIC_SYNCHRONOUS_TORQUE as CST, DriveState)
-from swingboard_driver.drive_model import EMCY_POSITION_LIMIT
+from swingboard_driver.drive_model import EMCY_FOLLOWING_ERROR, EMCY_OVER_SPEED, EMCY_POSITION_LIMIT
 from swingboard_driver.master import CycleInput, DriveMaster, Supervision
 from swingboard_driver.units import DriveScaling
 
@@ -38,8 +38,11 @@ def test_crank_limits_cover_the_envelope_on_the_current_stroke():
                                         math.radians(10), math.radians(10))
 
 
-def runaway(backend, mode, wrong):
-    """Run a bed whose host commands ``wrong(t, output)`` -> CycleInput; returns (board angles, master, drive)."""
+def runaway(backend, mode, wrong, drive_alone=False):
+    """Run a bed whose host commands ``wrong(t, output)`` -> CycleInput; returns (board angles, master, drive).
+
+    ``drive_alone``: the master's own motion supervision (over-speed, over-torque) is off, so only
+    the drive's limits can stop the runaway."""
     make_plant = dynamics_plant_factory("", -1.0, 0.0)
     dynamics = make_plant.dynamics
     linkage = dynamics.linkage
@@ -53,7 +56,8 @@ def runaway(backend, mode, wrong):
     boards = []
     try:
         stack.link.configure()
-        master = DriveMaster(stack.link, SCALING, Supervision(stale_fault_cycles=500, heartbeat_timeout=0.5),
+        off = dict(over_speed=1e3, over_torque=1e3) if drive_alone else {}
+        master = DriveMaster(stack.link, SCALING, Supervision(stale_fault_cycles=500, heartbeat_timeout=0.5, **off),
                              PERIOD, mode=mode)
         master.request("enable")
         drive = stack.emulator.model if stack.emulator else stack.link.model
@@ -92,6 +96,7 @@ def wrong_target(sign):
 @pytest.mark.parametrize("mode, make_wrong", [(CST, wrong_torque), (CSP, wrong_target), (CSP, wrong_torque)])
 @pytest.mark.parametrize("sign", [1, -1])
 def test_runaway_ends_inside_the_envelope_plus_margin(backend, mode, make_wrong, sign):
+    """The whole chain of the driver: whichever stops it first (the master's over-speed, the drive's limits)."""
     boards, master, drive = runaway(backend, mode, make_wrong(sign))
     assert -EXTENSION - LIMIT_MARGIN - STOP_MARGIN < min(boards)
     assert max(boards) < FLEXION + LIMIT_MARGIN + STOP_MARGIN
@@ -99,3 +104,20 @@ def test_runaway_ends_inside_the_envelope_plus_margin(backend, mode, make_wrong,
     assert drive.crank_velocity == pytest.approx(0.0, abs=0.05)               # at rest at the end
     if mode == CST:
         assert drive.error_code == EMCY_POSITION_LIMIT or master.faults       # the drive's limit, or the master's
+
+
+@pytest.mark.parametrize("backend", ["plant", "sim_can"])
+@pytest.mark.parametrize("mode, make_wrong", [(CST, wrong_torque), (CSP, wrong_target), (CSP, wrong_torque)])
+@pytest.mark.parametrize("sign", [1, -1])
+def test_the_drives_own_limits_alone_stop_a_runaway_inside_the_envelope(backend, mode, make_wrong, sign):
+    """The master's motion supervision off: the drive's 0x607D / 0x6080 / 0x6072 (and in CSP its
+    loops) are the last line by themselves."""
+    boards, master, drive = runaway(backend, mode, make_wrong(sign), drive_alone=True)
+    assert -EXTENSION - LIMIT_MARGIN - STOP_MARGIN < min(boards)
+    assert max(boards) < FLEXION + LIMIT_MARGIN + STOP_MARGIN
+    assert drive.crank_velocity == pytest.approx(0.0, abs=0.05)               # at rest at the end
+    if drive.state == DriveState.OPERATION_ENABLED:
+        assert mode == CSP                       # CSP: the drive's loops hold the crank (target clamped)
+        assert not master.faults
+    else:                                        # the drive faulted on its own limit, the brake holds
+        assert drive.error_code in (EMCY_POSITION_LIMIT, EMCY_OVER_SPEED, EMCY_FOLLOWING_ERROR), hex(drive.error_code)
