@@ -10,7 +10,9 @@ pytestmark = [pytest.mark.node, pytest.mark.slow]
 
 
 def test_a_session_on_the_vendor_style_drive_description(bed, read_bag):
-    session = bed("--cycles", "1", "--set", "driver:drive_description:=vendor_mrpm.yaml")
+    # The vendor-style description maps the CST objects only (no 0x607A): the bed runs it in CST.
+    session = bed("--cycles", "1", "--set", "driver:drive_description:=vendor_mrpm.yaml",
+                  "--set", "driver:drive_mode:=cst")
     outcome = session.run_session(timeout_sec=120.0)
     codes = session.close()
     assert outcome == "completed"

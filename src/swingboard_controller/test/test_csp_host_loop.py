@@ -99,9 +99,9 @@ def test_csp_holds_the_board_through_a_0_3_s_host_stall_and_resumes():
 
 def test_cst_at_the_same_host_period_closes_the_loop_on_the_host():
     """The paper's scheme at a 5 ms host period still tracks (less well than CSP), and a stalled host
-    means the brake (no torque to give)."""
+    means the stale reaction at once (no torque to give): halt, the drive stops the crank itself."""
     errors, stalled, master, model = run_bed(CST, seconds=8.0)
     assert not master.faults, master.faults.texts()
     assert math.degrees(rms(errors)) < 1.0
     _, _, master, model = run_bed(CST, seconds=6.2, stall=(6.0, 0.3))
-    assert master.last_output.controlword == 0x07 and model.brake_engaged
+    assert master.last_output.controlword == 0x10F                          # halt (bit 8), powered

@@ -8,7 +8,6 @@ over-speed quick stop), in CSP and in CST. Bounds are liveness bounds (wall time
 from __future__ import annotations
 
 import math
-import pathlib
 
 import pytest
 from rclpy.parameter import Parameter
@@ -21,7 +20,6 @@ from swingboard_driver.driver_node import DriverNode
 from swingboard_driver.drive_model import EMCY_FOLLOWING_ERROR, EMCY_OVER_SPEED, EMCY_POSITION_LIMIT
 
 pytestmark = pytest.mark.node
-EDS = str(pathlib.Path(__file__).resolve().parents[3] / "config" / "eds" / "swingboard_drive.eds")
 DYNAMICS = dynamics_plant_factory("", -1.0, 0.0).dynamics
 LINKAGE = DYNAMICS.linkage
 FLEXION_DEG, EXTENSION_DEG = 20.0, 22.0          # the shipped session range
@@ -36,7 +34,7 @@ class Rogue:
     """The driver node, a safety publisher saying OK at 100 Hz and a rogue controller at 250 Hz."""
 
     def __init__(self, ros_nodes, mode, command):
-        values = dict(eds_file=EDS, drive_mode=mode, autostart=True, initial_crank_angle=START,
+        values = dict(drive_mode=mode, autostart=True, initial_crank_angle=START,
                       board_limit_flexion_deg=FLEXION_DEG + LIMIT_MARGIN_DEG,
                       board_limit_extension_deg=EXTENSION_DEG + LIMIT_MARGIN_DEG,
                       # generous deadlines for this shared host: the test is about motion limits
