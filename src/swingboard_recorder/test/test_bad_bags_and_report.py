@@ -67,9 +67,14 @@ def test_truncated_bag_reports_what_is_readable(make_session_bag, capsys):
 def test_corrupted_chunk_is_skipped_with_a_clear_problem(make_session_bag):
     bag = make_session_bag("corrupt", seconds=6.0, chunk_size=16384)
     path = next(bag["directory"].glob("*.mcap"))
+    from mcap.reader import make_reader
+
+    with open(path, "rb") as stream:       # the middle chunk, by the file's own chunk index
+        chunks = sorted(make_reader(stream).get_summary().chunk_indexes, key=lambda c: c.chunk_start_offset)
+    chunk = chunks[len(chunks) // 2]
     data = bytearray(path.read_bytes())
-    middle = len(data) // 2
-    data[middle:middle + 64] = bytes(64)   # zeros inside compressed chunk data
+    middle = chunk.chunk_start_offset + chunk.chunk_length // 2
+    data[middle:middle + 64] = bytes(64)   # zeros inside its compressed data
     path.write_bytes(bytes(data))
     read = Bag(bag["directory"])
     messages = list(read.messages())
