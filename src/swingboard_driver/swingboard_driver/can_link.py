@@ -264,6 +264,11 @@ class CanOpenLink:
         device_type = drive_config.read(self.node, 0x1000, 0, "device type")
         if device_type & 0xFFFF != 402:
             raise LinkError(f"drive {self.settings.drive_node_id} is not a CiA 402 device (0x1000 = 0x{device_type:08X})")
+        period = self.description.interpolation_period
+        if period is not None and not math.isclose(period, self.settings.cycle_period, rel_tol=1e-9):
+            raise drive_config.ConfigureError(
+                f"drive.interpolation_period {period} s (0x60C2) differs from the SYNC period cycle_period "
+                f"{self.settings.cycle_period} s: the master updates the target every SYNC")
         homing = (drive_config.HOMING_MODE,) if self.description.crank_zero.method == "homing" else ()
         drive_config.check_modes(self.node, self.description, (self.settings.mode,) + homing)
         drive_config.check_mode_mapping(self.description, self.settings.mode)

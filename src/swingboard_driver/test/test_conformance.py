@@ -85,7 +85,7 @@ class Bed:
 def test_fault_reset_waits_for_fault_and_recovers_a_drive_with_a_slow_fault_reaction():
     """Before: the reset pulse went out in Fault reaction active (ignored), "recover" answered
     cleared, and the fault latched again."""
-    bed = Bed(ScriptedDrive(reaction_time=0.3), fault_reaction_timeout=1.0)
+    bed = Bed(ScriptedDrive(reaction_time=0.3))   # fault_reaction_timeout 1 s
     bed.run(0.01)
     bed.fault()
     bed.run(0.005)
@@ -112,7 +112,7 @@ def test_fault_reset_gives_up_after_fault_reaction_timeout():
 def test_post_reset_check_is_by_time_not_cycles():
     """A drive that takes 40 ms to leave Fault after the reset edge: before, the master judged it
     after 10 cycles (10 ms) and latched the fault again."""
-    bed = Bed(ScriptedDrive(reset_delay=0.04), reset_check_time=0.1)
+    bed = Bed(ScriptedDrive(reset_delay=0.04))   # reset_check_time 0.1 s
     bed.run(0.01)
     bed.fault()
     bed.run(0.01)
@@ -125,7 +125,7 @@ def test_post_reset_check_is_by_time_not_cycles():
 
 def test_recover_is_judged_over_a_window():
     """One late TPDO pair at the moment of the recover no longer refuses it."""
-    bed = Bed(ScriptedDrive(), stale_fault_cycles=5, recover_window=0.1)
+    bed = Bed(ScriptedDrive(), stale_fault_cycles=5)   # recover_window 0.1 s
     bed.run(0.01)
     bed.drive.answer = False
     bed.run(0.01)
@@ -166,7 +166,7 @@ def test_an_emcy_with_a_faulted_statusword_latches():
 
 
 def test_an_undecided_emcy_latches_after_the_decision_time():
-    bed = Bed(ScriptedDrive(), emcy_decision_time=0.01)
+    bed = Bed(ScriptedDrive())   # emcy_decision_time 0.01 s
     bed.run(0.01)
     bed.drive.events.append(("emcy", 0x2310, 0x03))           # register set, statusword says nothing
     outputs = bed.run(0.005)

@@ -192,13 +192,19 @@ def test_fault_reaction_option_ramps_in_fault_reaction_active_and_recover_waits(
 
 
 def test_quick_stop_option_6_holds_in_quick_stop_active(sim_bed):
-    bed = sim_bed()
+    """0x605A = 6: quick-stop ramp, then hold in Quick stop active (before: always Switch on disabled)."""
+    bed = sim_bed(limits=dict(over_speed=10.0))
     write(bed, 0x605A, 6)
     bed.enable()
+    bed.command(bed.hold_torque() + 3.0)
+    assert wait_for(lambda: bed.drive.crank_velocity > 0.3, timeout=3.0), bed.describe()
     bed.master.request("halt")
     assert wait_for(lambda: bed.drive.state == DriveState.QUICK_STOP_ACTIVE)
-    assert wait_for(lambda: abs(bed.drive.crank_velocity) < 0.02, timeout=3.0)
-    assert bed.drive.state == DriveState.QUICK_STOP_ACTIVE and not bed.drive.brake_engaged
+    assert wait_for(lambda: bed.drive.state != DriveState.QUICK_STOP_ACTIVE or abs(bed.drive.crank_velocity) < 0.01,
+                    timeout=3.0)
+    # At standstill it stays there, powered (option 2 would end in Switch on disabled).
+    assert not wait_for(lambda: bed.drive.state != DriveState.QUICK_STOP_ACTIVE, timeout=0.5), bed.describe()
+    assert not bed.drive.brake_engaged
 
 
 def test_a_stale_command_halts_with_the_power_stage_on(sim_bed):
@@ -281,3 +287,10 @@ def test_homing_on_the_current_position_sets_the_crank_zero(sim_bed):
 def test_a_homing_method_that_would_move_the_crank_is_refused_naming_0x6098(stacks):
     error, _ = stacks(described(DEFAULT, homing(1)), described(DEFAULT, homing(1)))
     assert error and "0x6098" in error, error
+
+
+def test_an_interpolation_period_other_than_the_sync_period_is_refused_naming_0x60C2(stacks):
+    def period(drive):
+        drive["interpolation_period"] = 0.002
+    error, _ = stacks(described(DEFAULT, period), described(DEFAULT))
+    assert error and "0x60C2" in error, error
