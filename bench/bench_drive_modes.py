@@ -3,7 +3,7 @@ its position through a 0.3 s stall of the controller process (SIGSTOP ... SIGCON
 
 For each drive mode (``driver:drive_mode`` csp, cst) it brings the bed up with the bring-up's own
 pieces (``swingboard_bringup.bringup.Session``: every node its own process, the simulated bed on
-sim_can in lockstep, the config/<node>.yaml values) on a ROS domain of its own (233-235) and runs:
+sim_can in lockstep, the config/<node>.yaml values) on a ROS domain of its own (226-229) and runs:
 
 * **tracking**: the default head session (``--cycles 2``, the shipped profile); the board tracking
   error is the controller's ``ControllerState.board_angle_error`` (setpoint board angle minus the
@@ -36,7 +36,7 @@ import time
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 ENV_MARKER = "SWINGBOARD_BENCH_DRIVE_MODES_ENV"
-DOMAIN_IDS = range(233, 236)
+DOMAIN_IDS = range(226, 230)         # <= 232 (Fast DDS port arithmetic); bench_lockstep takes 230-232
 STALL = 0.3                     # s of bed time
 STALL_LIMIT = 0.05              # s wall clock: lockstep goes on without the stalled controller
 AFTER = 0.2                     # s after the stall still counted in the hold excursion
