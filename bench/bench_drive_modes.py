@@ -9,7 +9,7 @@ sim_can in lockstep, the config/<node>.yaml values) on a ROS domain of its own (
   error is the controller's ``ControllerState.board_angle_error`` (setpoint board angle minus the
   measured one, the same instant) over every step with torque given, from the session's start to
   its end. Prints RMS and max (deg) and how the session ended.
-* **stall**: the same session; in its first RUNNING cycle the controller process is stopped with
+* **stall**: the same session; 10 s of bed time into it (mid-swing) the controller process is stopped with
   SIGSTOP for 0.3 s of the bed's (simulated) time, then SIGCONT. The driver runs with
   ``lockstep_stall_limit`` 0.05 s (wall clock), so simulated time goes on without the stalled
   controller, as a late host on the bed. Prints the board's largest excursion from where it was
@@ -40,6 +40,7 @@ DOMAIN_IDS = range(226, 230)         # <= 232 (Fast DDS port arithmetic); bench_
 STALL = 0.3                     # s of bed time
 STALL_LIMIT = 0.05              # s wall clock: lockstep goes on without the stalled controller
 AFTER = 0.2                     # s after the stall still counted in the hold excursion
+STALL_AT = 10.0                 # s of bed time into the session (mid-swing of the first cycle)
 MOTION_CODES = set(range(100, 107)) | {220, 221, 222}
 
 
@@ -124,7 +125,8 @@ def run_once(args, mode: str, kind: str, runs_dir: pathlib.Path) -> bool:
                 continue
             if status.state != SessionStatus.STATE_IDLE and window["start"] is None:
                 window["start"], left_idle, load_start = session.now(), True, load()
-            if stall and stall_at is None and status.state == SessionStatus.STATE_RUNNING:
+            moving = status.state in (SessionStatus.STATE_WARMUP, SessionStatus.STATE_RUNNING)
+            if stall and stall_at is None and moving and session.now() >= window["start"] + STALL_AT:
                 controller = session.processes.get(names.CONTROLLER).process
                 stall_at, wall = session.now(), time.monotonic()
                 os.kill(controller.pid, signal.SIGSTOP)
