@@ -209,8 +209,9 @@ class SafetyMonitorNode(Node):
 
     # ------------------------------------------------------------- lockstep
     def _now(self) -> float:
-        now = self._clock_now()
-        return max(now, self._instant_ns * 1e-9) if self._lockstep else now
+        """The time the monitor judges at: in lockstep the instant of the newest input judged
+        (never the node clock, which runs ahead of the judging by a step at times)."""
+        return self._instant_ns * 1e-9 if self._lockstep else self._clock_now()
 
     def _queue(self, name: str, message) -> None:
         self._queued[name].append(message)
@@ -335,7 +336,7 @@ class SafetyMonitorNode(Node):
         now = self._now()
         now_ns = self.get_clock().now().nanoseconds
         if self._lockstep:
-            now_ns = max(now_ns, self._instant_ns)      # the instant judged: the step this answers
+            now_ns = self._instant_ns                   # the instant judged: the step this answers
             now = now_ns * 1e-9
         message = SafetyStatus(level=verdict.level, stop_category=verdict.stop_category, latched=verdict.latched)
         to_stamp(message.header.stamp, now_ns)

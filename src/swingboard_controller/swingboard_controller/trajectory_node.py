@@ -12,6 +12,7 @@ through :meth:`Session.update_settings` and are refused with its reason. See doc
 """
 from __future__ import annotations
 
+import collections
 import os
 import pathlib
 import time
@@ -78,6 +79,13 @@ class TrajectoryGeneratorNode(Node):
         # Every time is the node clock's (simulated time with use_sim_time); tests may inject one.
         self._now = clock or (lambda: self.get_clock().now().nanoseconds * 1e-9)
         self._lockstep = uses_sim_time(self)
+        # Lockstep: safety statuses take effect in stamp order before the board state after them;
+        # the status answering the previous board state is waited for while the monitor is in step.
+        self._safety_queue = collections.deque()
+        self._safety_answer_ns = -1
+        self._safety_in_step = True
+        self._previous_board_ns = -1
+        self._pending_board = None
         self._base = declare_parameters(self, NODE_SPECS)
         try:
             self._key = key_from_parameter(self._base["safety_key_file"])
@@ -139,10 +147,27 @@ class TrajectoryGeneratorNode(Node):
 
     # ------------------------------------------------------------- inputs
     def _on_board_state(self, message: BoardState) -> None:
-        self._guarded("board state", lambda: self.session.observe_board(message.crank_angle))
-        if self._lockstep:
-            # The lockstep: this board state's step needs the setpoint of its instant.
-            self._on_control_tick(stamp_ns(message.header.stamp))
+        if not self._lockstep:
+            self._guarded("board state", lambda: self.session.observe_board(message.crank_angle))
+            return
+        if self._pending_board is not None:          # the driver went on without the status
+            self._safety_in_step = False
+            pending, self._pending_board = self._pending_board, None
+            self._lockstep_step(pending)
+        if (self._safety_in_step and self._previous_board_ns >= 0
+                and self._safety_answer_ns < self._previous_board_ns):
+            self._pending_board = message
+            return
+        self._lockstep_step(message)
+
+    def _lockstep_step(self, board: BoardState) -> None:
+        """The lockstep: the statuses before this board state, the board state, its setpoint."""
+        instant = stamp_ns(board.header.stamp)
+        while self._safety_queue and stamp_ns(self._safety_queue[0].header.stamp) < instant:
+            self._apply_safety(self._safety_queue.popleft())
+        self._guarded("board state", lambda: self.session.observe_board(board.crank_angle))
+        self._previous_board_ns = instant
+        self._on_control_tick(instant)
 
     def _on_safety_status(self, message: SafetyStatus) -> None:
         if not self._safety_auth.accept_safety(message):  # forged or replayed: not from our monitor
@@ -150,7 +175,22 @@ class TrajectoryGeneratorNode(Node):
                 self._events_publisher.publish(String(data=f"{names.TRAJECTORY_GENERATOR}: a SafetyStatus that "
                                                            "is not authentic was ignored (reported once)"))
             return
-        self._safety_stamp = self._now()
+        if not self._lockstep:
+            self._apply_safety(message)
+            return
+        stamp = stamp_ns(message.header.stamp)
+        self._safety_queue.append(message)
+        self._safety_answer_ns = max(self._safety_answer_ns, stamp)
+        if stamp >= self._previous_board_ns:
+            self._safety_in_step = True
+        if self._pending_board is not None and self._safety_answer_ns >= self._previous_board_ns:
+            pending, self._pending_board = self._pending_board, None
+            self._lockstep_step(pending)
+
+    def _apply_safety(self, message: SafetyStatus) -> None:
+        # Its time: the receipt, or in lockstep its stamp (the instant it judged).
+        self._safety_stamp = message.header.stamp.sec + message.header.stamp.nanosec * 1e-9 \
+            if self._lockstep else self._now()
         stop = message.level == SafetyStatus.LEVEL_STOP
         reason = "; ".join(fault.text or fault.name for fault in message.active_faults) or "STOP"
         self._guarded("safety status", lambda: self.session.observe_safety(stop, f"safety STOP: {reason}"))
