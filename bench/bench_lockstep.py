@@ -10,7 +10,7 @@ a ROS domain of its own (230-232), and prints over the session (start to end):
     ``--realtime-factor``; 0 = as fast as the host allows, the default here),
   * CPU seconds of the bed's processes (user + sys, /proc/<pid>/stat) per simulated second, in all
     and per node,
-  * the load average (1 min) at the start and the end of the window.
+  * the load average (1, 5, 15 min, as ``uptime`` prints it) at the start and the end of the window.
 
 Usage: .venv/bin/python bench/bench_lockstep.py [--backends plant sim_can] [--loads quiet busy]
        [--realtime-factor 0] [--set NODE:NAME:=VALUE ...]
@@ -64,7 +64,8 @@ def cpu_seconds(pid: int) -> float | None:
 
 
 def load() -> str:
-    return f"{os.getloadavg()[0]:.2f}"
+    """The load average as ``uptime`` prints it (1, 5, 15 min)."""
+    return ", ".join(f"{value:.2f}" for value in os.getloadavg())
 
 
 def snapshot(session) -> dict:

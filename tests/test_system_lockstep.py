@@ -42,19 +42,20 @@ def test_the_same_session_run_twice_gives_the_same_board_states(bed, read_bag):
     first, statuses = run_short_session(bed, read_bag)
     second, _ = run_short_session(bed, read_bag)
 
-    step = first[1][0] - first[0][0]
-    for run in (first, second):
-        assert run[0][0] == 0                                  # recorded from simulated t = 0 ...
-        assert all(b[0] - a[0] == step for a, b in zip(run, run[1:]))   # ... every step, none lost
     # Each run ends when the bring-up shuts it down (wall clock: the driver's deactivation, a quick
-    # stop, lands on some step): compare what both recorded up to the first shutdown, which covers
-    # the whole session (it ended back at rest, IDLE, before).
+    # stop, lands on some step; while the driver's executor serves it, the steps may wait out the
+    # stall limit and then run without answers, faster than the recorder takes them): compare what
+    # both recorded up to the first shutdown, which covers the whole session (it ended back at
+    # rest, IDLE, before).
     ended = min(s.header.stamp.sec * 1_000_000_000 + s.header.stamp.nanosec for s in statuses
                 if s.state_name == "IDLE" and s.cycle == 1)
     cut = min(next((r[0] for r in run if r[0] > ended and r[9] != BoardState.DRIVE_OPERATION_ENABLED),
                    run[-1][0] + 1) for run in (first, second))
     assert cut > ended
     compared = [r for r in first if r[0] < cut]
+    step = compared[1][0] - compared[0][0]
+    assert compared[0][0] == 0                                                  # from simulated t = 0 ...
+    assert all(b[0] - a[0] == step for a, b in zip(compared, compared[1:]))     # ... every step, none lost
     assert compared == [r for r in second if r[0] < cut]
     assert max(abs(math.degrees(r[6])) for r in compared) > 5.5   # the board did swing its range
 

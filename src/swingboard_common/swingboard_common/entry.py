@@ -30,7 +30,33 @@ import rclpy
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor, SingleThreadedExecutor
 
 
-def run_node(make_node: Callable[[], "rclpy.node.Node"], args=None, threads: int = 1) -> int:
+EXECUTOR_ENV = "SWINGBOARD_EXECUTOR"      # "single": every node in a SingleThreadedExecutor (benchmark baseline)
+
+
+def make_executor(events: bool = False, threads: int = 1):
+    """The executor a node spins in.
+
+    Parameters
+    ----------
+    events : bool
+        True for rclpy's ``EventsExecutor`` (``rclpy.experimental``: the executor loop in C++,
+        about half the CPU per message of the SingleThreadedExecutor); it ignores callback
+        groups, so a node whose subscriptions must not be run by the executor
+        (:class:`~swingboard_common.intake.TakenByThread`) cannot use it.
+    threads : int
+        Without ``events``: 1 for a SingleThreadedExecutor, more for a MultiThreadedExecutor.
+
+    ``SWINGBOARD_EXECUTOR=single`` in the environment turns ``events`` off for every node, so a
+    benchmark measures the SingleThreadedExecutor baseline in the same run.
+    """
+    if events and os.environ.get(EXECUTOR_ENV, "") != "single":
+        from rclpy.experimental import EventsExecutor
+        return EventsExecutor()
+    return SingleThreadedExecutor() if threads <= 1 else MultiThreadedExecutor(threads)
+
+
+def run_node(make_node: Callable[[], "rclpy.node.Node"], args=None, threads: int = 1,
+             events: bool = False) -> int:
     """Create the node with ``make_node()`` after ``rclpy.init`` and spin it until shut down.
 
     Parameters
@@ -41,6 +67,8 @@ def run_node(make_node: Callable[[], "rclpy.node.Node"], args=None, threads: int
         Command line (defaults to ``sys.argv``).
     threads : int
         1 for a SingleThreadedExecutor, more for a MultiThreadedExecutor.
+    events : bool
+        Spin in rclpy's EventsExecutor instead (see :func:`make_executor`).
 
     Returns
     -------
@@ -62,7 +90,7 @@ def run_node(make_node: Callable[[], "rclpy.node.Node"], args=None, threads: int
         except Exception as error:  # a node that cannot start says why, in one line
             print(f"{_program_name()}: error: {error}", file=sys.stderr)
             return 1
-        executor = SingleThreadedExecutor() if threads <= 1 else MultiThreadedExecutor(threads)
+        executor = make_executor(events, threads)
         executor.add_node(node)
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):

@@ -301,8 +301,9 @@ class SafetyMonitorNode(Node):
         self._guarded("status timer", lambda now: self.monitor.evaluate(now), always_publish=True)
 
     def _stamp_now(self) -> float:
-        """Now on the node's ROS clock (the time base of the inputs' header stamps), s."""
-        return self.get_clock().now().nanoseconds * 1e-9
+        """The receipt time an input is judged against (the time base of the inputs' header
+        stamps), s: the node's ROS clock, or in lockstep the instant judged (the same in every run)."""
+        return self._now() if self._lockstep else self.get_clock().now().nanoseconds * 1e-9
 
     def _on_set_parameters(self, parameters) -> SetParametersResult:
         checked = validate_parameters(self._specs, parameters)

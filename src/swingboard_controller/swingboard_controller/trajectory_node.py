@@ -135,7 +135,12 @@ class TrajectoryGeneratorNode(Node):
         self._started_by_itself = self._base["start_at"] < 0.0
         if not self._lockstep:
             self.create_timer(self._control_period, self._on_control_tick)
-        self.create_timer(1.0 / self._base["status_rate"], self._publish_status)
+        # Lockstep: SessionStatus goes out at the board-state instants that reach its period (its
+        # content and stamp the same in every run); on wall time its own timer.
+        self._status_period_ns = round(1e9 / self._base["status_rate"])
+        self._next_status_ns = 0
+        if not self._lockstep:
+            self.create_timer(1.0 / self._base["status_rate"], self._publish_status)
         self.create_timer(1.0, self._on_diagnostics_timer)
         self._publish_status()
 
@@ -168,6 +173,9 @@ class TrajectoryGeneratorNode(Node):
         self._guarded("board state", lambda: self.session.observe_board(board.crank_angle))
         self._previous_board_ns = instant
         self._on_control_tick(instant)
+        if instant >= self._next_status_ns:
+            self._next_status_ns = instant - instant % self._status_period_ns + self._status_period_ns
+            self._publish_status()
 
     def _on_safety_status(self, message: SafetyStatus) -> None:
         if not self._safety_auth.accept_safety(message):  # forged or replayed: not from our monitor
@@ -198,7 +206,7 @@ class TrajectoryGeneratorNode(Node):
     def _service(self, name: str, command):
         def serve(request: Command.Request, response: Command.Response) -> Command.Response:
             outcome = {}
-            self._guarded(name, lambda: outcome.update(result=command(self._now(), request.reason)))
+            self._guarded(name, lambda: outcome.update(result=command(self._present(), request.reason)))
             result = outcome.get("result", sm.Result(False, "internal error, see the log"))
             response.success, response.message = result.success, result.message
             if not result.success:
@@ -294,14 +302,25 @@ class TrajectoryGeneratorNode(Node):
         if self.session.events:
             self._flush_events()
 
+    def _present(self) -> float:
+        """Now for what does not come with a board state (commands, SessionStatus), s: in lockstep
+        the instant of the board state last answered (the node clock may be a step further, or
+        not yet there), else the node clock."""
+        if self._lockstep and self._previous_board_ns >= 0:
+            return self._previous_board_ns * 1e-9
+        return self._now()
+
     def _publish_status(self) -> None:
-        status = self.session.status(self._now())
+        status = self.session.status(self._present())
         message = SessionStatus(state=status.state, state_name=status.state_name, profile=status.profile,
                                 crank_mode=status.crank_mode, cycle=status.cycle,
                                 cycles_total=status.cycles_total, elapsed=status.elapsed,
                                 remaining=status.remaining, range_flexion=status.range_flexion,
                                 range_extension=status.range_extension, last_event=status.last_event)
-        message.header.stamp = self.get_clock().now().to_msg()
+        if self._lockstep and self._previous_board_ns >= 0:
+            to_stamp(message.header.stamp, self._previous_board_ns)
+        else:
+            message.header.stamp = self.get_clock().now().to_msg()
         self._status_sequence += 1
         message.sequence = self._status_sequence
         sign_session(self._key, message)
