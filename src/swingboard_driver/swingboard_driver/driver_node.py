@@ -183,6 +183,7 @@ class DriverNode(LifecycleNode):
         self._inputs = StepInputs(LOCKSTEP_INPUTS)
         self._latest: dict = {}              # lockstep: topic -> newest message, taken at the step
         self._taken: dict = {}               # lockstep: topic -> the message last handed to the gate
+        self._answers_held = None            # lockstep: topics not waited for while a request blocks
         self._activated = False
         self._clock_publisher = self.create_publisher(Clock, "/clock", CLOCK_QOS)
         self._board_publisher = self.create_publisher(BoardState, names.BOARD_STATE, qos.CONTROL)
@@ -346,17 +347,20 @@ class DriverNode(LifecycleNode):
         """Quick stop (if powered), then disabled; bounded by the quick-stop time."""
         if self._master is None or not (self._runner and self._runner.running):
             return
-        self._request("disable")
-        output = self._master.last_output
-        velocity = abs(output.crank_velocity) if output else 0.0
-        deadline = time.monotonic() + velocity / self.values["quick_stop_deceleration"] + 1.0
-        while time.monotonic() < deadline:
+        self._request("disable", hold_step=True)
+        try:
             output = self._master.last_output
-            if output is not None and output.drive_state not in POWERED:
-                self.get_logger().info(f"torque off: drive {output.drive_state.name}")
-                return
-            time.sleep(0.005)
-        self.get_logger().error("the drive did not leave Operation enabled / Quick stop in time")
+            velocity = abs(output.crank_velocity) if output else 0.0
+            deadline = time.monotonic() + velocity / self.values["quick_stop_deceleration"] + 1.0
+            while time.monotonic() < deadline:
+                output = self._master.last_output
+                if output is not None and output.drive_state not in POWERED:
+                    self.get_logger().info(f"torque off: drive {output.drive_state.name}")
+                    return
+                time.sleep(0.005)
+            self.get_logger().error("the drive did not leave Operation enabled / Quick stop in time")
+        finally:
+            self._step_without_answers(False)
 
     def _start_cycle(self, resume_ns: int | None = None):
         """Start the cyclic thread; in lockstep ``resume_ns`` continues simulated time there."""
@@ -516,9 +520,15 @@ class DriverNode(LifecycleNode):
     def _lockstep_input(self, topic: str, msg, usable: bool) -> bool:
         if not self._lockstep:
             return False
-        if usable:
+        stamp = stamp_ns(msg.header.stamp)
+        latest = self._latest.get(topic)
+        # The newest by stamp (of equal stamps the later one, one publisher's order), never an
+        # older message that happened to arrive last: the step takes the same answer in every run.
+        # A kept stamp beyond the present step is implausible and gives way to any later message.
+        kept = stamp_ns(latest.header.stamp) if latest is not None else None
+        if usable and (kept is None or stamp >= kept or kept > getattr(self._runner, "sim_ns", kept)):
             self._latest[topic] = msg
-        self._inputs.note(topic, stamp_ns(msg.header.stamp))
+        self._inputs.note(topic, stamp)
         return True
 
     def _on_torque_command(self, msg: TorqueCommand):
@@ -547,18 +557,40 @@ class DriverNode(LifecycleNode):
             self._gate.update_setpoint(msg.crank_angle, time.monotonic(), _seconds(msg.header.stamp))
 
     # -- services ------------------------------------------------------------------------------
-    def _request(self, kind: str, timeout: float = 1.0) -> tuple[bool, str]:
+    def _request(self, kind: str, timeout: float = 1.0, hold_step: bool = False) -> tuple[bool, str]:
+        """Hand ``kind`` to the cyclic loop and wait for its answer (executor thread).
+
+        In lockstep the executor, while it waits here, cannot take the participants' answers: the
+        steps go on without them meanwhile (or the step would wait out the stall limit). The
+        request is queued first, so the first step run without answers already carries it.
+        ``hold_step`` leaves that on for the caller, who ends it with ``_step_without_answers(False)``.
+        """
         if self._master is None or not (self._runner and self._runner.running):
             return False, "driver not configured (or its cycle stopped)"
-        if self._lockstep:
-            if not self._runner.stepping.is_set():
-                self._master.request(kind)
-                return True, f"{kind}: applied at the first step of simulated time"
-            timeout += 2 * self.values["lockstep_stall_limit"]   # a step may wait for a stalled participant
+        if self._lockstep and not self._runner.stepping.is_set():
+            self._master.request(kind)
+            return True, f"{kind}: applied at the first step of simulated time"
+        future = self._master.request(kind)
+        self._step_without_answers(True)
         try:
-            return self._master.request(kind).result(timeout)
+            return future.result(timeout)
         except TimeoutError:
             return False, f"{kind}: no answer from the cyclic loop within {timeout} s"
+        finally:
+            if not hold_step:
+                self._step_without_answers(False)
+
+    def _step_without_answers(self, on: bool) -> None:
+        """Lockstep: while the executor serves a blocking request, the steps do not wait for the
+        participants' answers (it cannot take them); off again, those that were in step are."""
+        if not self._lockstep:
+            return
+        if on and self._answers_held is None:
+            self._answers_held = set(LOCKSTEP_INPUTS) - self._inputs.out_of_step
+            self._inputs.leave_out(self._answers_held)
+        elif not on and self._answers_held is not None:
+            self._inputs.rejoin(self._answers_held)
+            self._answers_held = None
 
     def _on_init(self, request, response):
         response.success, response.message = self._init()

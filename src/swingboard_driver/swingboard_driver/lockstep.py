@@ -47,6 +47,12 @@ class StepInputs:
         """Topics the lockstep does not wait for until they answer a step (absent participants)."""
         with self._condition:
             self._out.update(topics)
+            self._condition.notify_all()
+
+    def rejoin(self, topics) -> None:
+        """Topics the lockstep waits for again from the next step on (left out only for a while)."""
+        with self._condition:
+            self._out.difference_update(topics)
 
     @property
     def out_of_step(self) -> set[str]:
