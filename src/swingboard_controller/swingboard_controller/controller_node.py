@@ -278,7 +278,7 @@ class ControllerNode(Node):
 
     # ----- inputs -----
     def _on_setpoint(self, msg: TherapySetpoint) -> None:
-        self._setpoint = (msg, self._now())
+        self._setpoint = (msg, self._receipt(msg))
         self._answered("setpoint", msg)
         if msg.profile in PROFILES and msg.profile != self._profile:
             self._profile = msg.profile
@@ -298,7 +298,7 @@ class ControllerNode(Node):
             if self._safety_auth.rejected == 1:
                 self._event("controller: a SafetyStatus that is not authentic was ignored (reported once)")
             return
-        received = self._now()
+        received = self._receipt(msg)
         changed_at = received if msg.sequence != self._last_sequence else (
             self._safety[3] if self._safety else None)
         self._last_sequence = msg.sequence
@@ -326,7 +326,7 @@ class ControllerNode(Node):
         return [name for name, in_step in self._in_step.items() if in_step and self._answer_stamp[name] < stamp]
 
     def _on_board_state(self, msg: BoardState) -> None:
-        self._last_board = (stamp_seconds(msg.header.stamp), self._now())
+        self._last_board = (stamp_seconds(msg.header.stamp), self._receipt(msg))
         self._last_board_ns = stamp_ns(msg.header.stamp)
         if self._lockstep:
             if self._pending is not None:
@@ -346,6 +346,11 @@ class ControllerNode(Node):
     def _now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
 
+    def _receipt(self, msg) -> float:
+        """When an input counts as received, s: the node clock, or in lockstep the message's own
+        instant (the step it answers), so that no freshness judgement depends on arrival order."""
+        return stamp_seconds(msg.header.stamp) if self._lockstep else self._now()
+
     def _inhibit_reason(self, now: float, monotonic: float) -> str:
         timeout = self._values["safety_timeout"]
         if self._safety is None:
@@ -362,8 +367,9 @@ class ControllerNode(Node):
     def _compute(self, msg: BoardState) -> None:
         stamp = stamp_seconds(msg.header.stamp)
         # The computation's time: the node clock, or in lockstep the board state's own instant
-        # (the clock message of the step may be taken after the board state).
-        now = max(self._now(), stamp) if self._lockstep else self._now()
+        # (the clock message of the step may be taken after the board state, or a later one
+        # before it is computed).
+        now = stamp if self._lockstep else self._now()
         monotonic = now
         if self._controller.configure_modes(drive_mode=msg.drive_mode):
             self._event(f"controller: drive in mode {msg.drive_mode}: control law {self._controller.law.mode}")
