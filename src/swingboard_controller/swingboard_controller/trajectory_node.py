@@ -205,6 +205,11 @@ class TrajectoryGeneratorNode(Node):
 
     def _service(self, name: str, command):
         def serve(request: Command.Request, response: Command.Response) -> Command.Response:
+            # A command comes from outside, on the wall clock: it sees every safety status that
+            # has arrived (in lockstep they otherwise wait for the next board state), so a start
+            # right after an OK status is not refused as "STOP (or not received)".
+            while self._safety_queue:
+                self._apply_safety(self._safety_queue.popleft())
             outcome = {}
             self._guarded(name, lambda: outcome.update(result=command(self._present(), request.reason)))
             result = outcome.get("result", sm.Result(False, "internal error, see the log"))
