@@ -17,7 +17,7 @@ controller:
     torque_limit: 34.0               # N*m, = the driver's max_torque (motor limit 34.2 through the reducer)
     torque_rate_limit: 2000.0        # N*m/s
     transition_time: 0.2             # s, bumpless blend on enable / gain / mode changes
-    max_time_step: 0.003             # s
+    max_time_step: 0.012             # s, 3 host periods of the driver's 4 ms control_period (one period must fit)
     max_state_age: 0.02              # s, older BoardState -> zero torque
     setpoint_timeout: 0.05           # s
     safety_timeout: 0.1              # s, SafetyStatus stamp age / sequence not advancing

@@ -7,7 +7,7 @@
 # range_limit_policy "clamp" to run the full swing (continuous crank rotation).
 trajectory_generator:
   ros__parameters:
-    control_rate: 1000.0          # Hz, TherapySetpoint
+    control_rate: 250.0           # Hz, TherapySetpoint on wall time (= 1 / driver control_period); on sim time one per BoardState
     status_rate: 10.0             # Hz, SessionStatus
     linkage_config: ""            # "" = swingboard_dynamics default_config() (= config/linkage.yaml)
     safety_timeout: 0.5           # s, a SafetyStatus older than this counts as STOP

@@ -36,7 +36,8 @@ from swingboard_msgs.msg import BoardState, SafetyStatus, SessionStatus, Therapy
 from swingboard_msgs.srv import Command
 
 NODE_SPECS = (
-    ParameterSpec("control_rate", 1000.0, "Hz, rate of TherapySetpoint", 10.0, 2000.0, read_only=True),
+    ParameterSpec("control_rate", 250.0, "Hz, rate of TherapySetpoint on wall time (the host control rate, = 1 / the "
+                  "driver's control_period); on simulated time one per BoardState", 10.0, 2000.0, read_only=True),
     ParameterSpec("status_rate", 10.0, "Hz, rate of SessionStatus", 1.0, 50.0, read_only=True),
     ParameterSpec("linkage_config", "", "path to the linkage design YAML; empty = swingboard_dynamics "
                   "default_config() (= config/linkage.yaml)", read_only=True),

@@ -70,8 +70,9 @@ SPECS = [
                   "working directory; swingboard-session passes its run directory", read_only=True),
     ParameterSpec("master_node_id", 1, "CANopen node id of this master (its heartbeat)", 1, 127),
     ParameterSpec("cycle_period", 0.001, "s, SYNC period of the cyclic loop", 0.0005, 0.01),
-    ParameterSpec("control_period", 0.004, "s, host control period: in simulation (use_sim_time) one lockstep "
-                  "step of N = control_period / cycle_period drive cycles, one BoardState and /clock per step",
+    ParameterSpec("control_period", 0.004, "s, host control period (the ROS loop's rate, 4 ms = 250 Hz): one "
+                  "BoardState every N = control_period / cycle_period SYNC cycles, the drive's SYNC stays at "
+                  "cycle_period; in simulation (use_sim_time) one lockstep step of N drive cycles with its /clock",
                   0.0005, 0.05),
     ParameterSpec("lockstep_stall_limit", 2.0, "s of WALL-CLOCK time, simulation only: a lockstep step waits at "
                   "most this long for a participant's answer, then goes on without it (its simulated-time "
@@ -140,7 +141,8 @@ SPECS = [
     ParameterSpec("patient_load_distance", 0.40, "m, simulated load's centre of mass from D along the rocker",
                   0.0, 2.0),
     ParameterSpec("initial_crank_angle", 0.0, "rad, crank angle of the simulated bed at power-up", -100.0, 100.0),
-    ParameterSpec("joint_state_decimation", 10, "publish JointState every N cycles", 1, 1000),
+    ParameterSpec("joint_state_decimation", 10, "publish JointState every N BoardState messages (host "
+                  "control periods: 25 Hz at the 4 ms default)", 1, 1000),
     ParameterSpec("realtime_priority", 0, "SCHED_FIFO priority of the cyclic and CAN receive threads "
                   "(0 = normal scheduling; needs CAP_SYS_NICE)", 0, 99),
     ParameterSpec("realtime_cpu", -1, "CPU the cyclic and CAN receive threads are pinned to (-1 = none); "
@@ -177,6 +179,7 @@ class DriverNode(LifecycleNode):
         self._gate: CommandGate | None = None
         self._linkage = None
         self._cycle_count = 0
+        self._wall_cycles = 0                # wall time: SYNC cycles, BoardState every control_period
         self._bus_sample = (time.monotonic(), 0, 0)
         self._sim_time = uses_sim_time(self)
         self._lockstep = False               # set at configure: simulated time and a simulated backend
@@ -465,6 +468,9 @@ class DriverNode(LifecycleNode):
     # -- the cycle (cyclic thread) ------------------------------------------------------------------
     def _cycle(self, now: float):
         output = self._master.cycle(now, self._gate.evaluate(now, time.time()))
+        self._wall_cycles += 1
+        if self._wall_cycles % self._cycles_per_step():
+            return                   # the host loop runs at control_period; the drive's SYNC at every cycle
         try:
             self._publish_board_state(output)
         except Exception:
