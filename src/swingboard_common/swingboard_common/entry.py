@@ -30,26 +30,23 @@ import rclpy
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor, SingleThreadedExecutor
 
 
-EXECUTOR_ENV = "SWINGBOARD_EXECUTOR"      # "single": every node in a SingleThreadedExecutor (benchmark baseline)
-
-
 def make_executor(events: bool = False, threads: int = 1):
     """The executor a node spins in.
 
     Parameters
     ----------
     events : bool
-        True for rclpy's ``EventsExecutor`` (``rclpy.experimental``: the executor loop in C++,
-        about half the CPU per message of the SingleThreadedExecutor); it ignores callback
-        groups, so a node whose subscriptions must not be run by the executor
-        (:class:`~swingboard_common.intake.TakenByThread`) cannot use it.
+        True for rclpy's ``EventsExecutor`` (``rclpy.experimental``). No node uses it: with the
+        pinned ros-jazzy-rclpy 7.1.6 wheel, spun in the main thread beside a Python thread, it
+        took a whole core, fired no timer and starved the thread of the GIL
+        (``bench/bench_executor.py``; the driver's cyclic thread and the safety monitor's intake
+        thread are such threads, the controller and the generator need their timers). It also
+        ignores callback groups (rclpy PR #1478), which the monitor's and the recorder's
+        :class:`~swingboard_common.intake.TakenByThread` subscriptions rely on.
     threads : int
         Without ``events``: 1 for a SingleThreadedExecutor, more for a MultiThreadedExecutor.
-
-    ``SWINGBOARD_EXECUTOR=single`` in the environment turns ``events`` off for every node, so a
-    benchmark measures the SingleThreadedExecutor baseline in the same run.
     """
-    if events and os.environ.get(EXECUTOR_ENV, "") != "single":
+    if events:
         from rclpy.experimental import EventsExecutor
         return EventsExecutor()
     return SingleThreadedExecutor() if threads <= 1 else MultiThreadedExecutor(threads)
@@ -68,7 +65,7 @@ def run_node(make_node: Callable[[], "rclpy.node.Node"], args=None, threads: int
     threads : int
         1 for a SingleThreadedExecutor, more for a MultiThreadedExecutor.
     events : bool
-        Spin in rclpy's EventsExecutor instead (see :func:`make_executor`).
+        Spin in rclpy's EventsExecutor instead (see :func:`make_executor`: not usable yet).
 
     Returns
     -------
