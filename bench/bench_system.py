@@ -21,7 +21,10 @@ What it prints, over the measurement window:
     cycle counters from /diagnostics.
 
 Usage: .venv/bin/python bench/bench_system.py [--duration 30] [--settle 4] [--set NODE:NAME:=VALUE]
-       [--keep-run]          (Ctrl-C ends every process by PID, in order)
+       [--backend sim_can|plant] [--wall-clock] [--baseline] [--keep-run]
+       (Ctrl-C ends every process by PID, in order)
+``--baseline`` runs the bed twice in one run, the host loop as before issue 13 (1 kHz) and the
+defaults (config/<node>.yaml), and prints the CPU per process of both and their ratio.
 A benchmark only: nothing here is a test; the figures depend on the host's load.
 """
 from __future__ import annotations
@@ -58,6 +61,12 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--set", action="append", default=[], metavar="NODE:NAME:=VALUE",
                         help="extra parameter override (after the bench's session settings)")
     parser.add_argument("--keep-run", action="store_true", help="keep the run directory (bag, logs)")
+    parser.add_argument("--wall-clock", action="store_true",
+                        help="every node on wall time (use_sim_time:=false): the bed's own timing, no lockstep")
+    parser.add_argument("--baseline", action="store_true",
+                        help="first run the host loop as it was before issue 13 (BoardState, setpoint and torque "
+                             "command at 1 kHz: driver control_period:=0.001, generator control_rate:=1000), then "
+                             "the defaults, and print the CPU ratios")
     parser.add_argument("--sleep-loop", metavar="OUT", help=argparse.SUPPRESS)   # the baseline process
     parser.add_argument("--priority", type=int, default=0, help=argparse.SUPPRESS)
     return parser
@@ -281,7 +290,12 @@ def _config_value(node: str, name: str):
     return yaml.safe_load((ROOT / "config" / f"{node}.yaml").read_text())[node]["ros__parameters"][name]
 
 
-def run(args, domain_id: int) -> int:
+WALL_CLOCK = [f"{node}:use_sim_time:=false" for node in ("driver", "controller", "trajectory_generator",
+                                                           "safety_monitor", "linkage_state_publisher")]
+BASELINE = ["driver:control_period:=0.001", "trajectory_generator:control_rate:=1000.0"]
+
+
+def run(args, domain_id: int, label: str = "defaults") -> dict | None:
     from lifecycle_msgs.msg import Transition
     from swingboard_bringup.bringup import START_ORDER, STOP_ORDER, BringupError, Session
     from swingboard_bringup.ros_client import RosClient, ServiceError
@@ -297,11 +311,13 @@ def run(args, domain_id: int) -> int:
     run_dir = runs_dir / "bench-system"
     run_dir.mkdir()
     session_args = argparse.Namespace(profile=None, cycles=0, backend=args.backend, hardware=False, params_file=[],
-                                      set=SESSION_SETTINGS + args.set)
+                                      set=SESSION_SETTINGS + (WALL_CLOCK if args.wall_clock else [])
+                                      + (BASELINE if label == "baseline" else []) + args.set)
     session = Session(session_args, run_dir)
     signal.signal(signal.SIGINT, lambda *_: setattr(session, "interrupted", True))
     signal.signal(signal.SIGTERM, lambda *_: setattr(session, "interrupted", True))
     baseline_path = run_dir / "bare_loop.npy"
+    print(f"\n######## {label}" + (f" ({', '.join(BASELINE)})" if label == "baseline" else " (config/<node>.yaml)"))
     print(f"bench_system: ROS_DOMAIN_ID={domain_id}, run directory {run_dir}, host {os.cpu_count()} CPUs "
           f"(shared with other work), load average at start {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
     print(f"  nodes: {', '.join(START_ORDER)} (config/<node>.yaml; driver backend {args.backend}, cycle "
@@ -343,7 +359,31 @@ def run(args, domain_id: int) -> int:
         print(f"run directory kept: {run_dir} (logs/, bag)")
     else:
         shutil.rmtree(runs_dir, ignore_errors=True)
-    return 0 if figures else 1
+    return figures
+
+
+def compare(results: dict) -> None:
+    """CPU per process of each configuration, and the defaults' as a fraction of the baseline's."""
+    from swingboard_bringup.bringup import START_ORDER
+
+    base, new = results.get("baseline"), results.get("defaults")
+    print("\n== CPU per process, % of one core: baseline (1 kHz host loop) vs defaults (ratio = defaults / baseline)")
+    for name in [*START_ORDER, "the bed together"]:
+        def share(figures):
+            if figures is None:
+                return None
+            if name == "the bed together":
+                return sum(figures["cpu"][n] or 0.0 for n in START_ORDER)
+            return figures["cpu"].get(name)
+        b, n = share(base), share(new)
+        ratio = f"{n / b:5.2f} x" if b and n is not None else "   -"
+        print(f"  {name:<26} {'-' if b is None else f'{b * 100:6.1f} %'}  ->  {'-' if n is None else f'{n * 100:6.1f} %'}"
+              f"   ratio {ratio}")
+    for label, figures in results.items():
+        if figures:
+            load0, load1 = figures["load"]
+            print(f"  load average {label}: {load0[0]:.2f} {load0[1]:.2f} {load0[2]:.2f} -> "
+                  f"{load1[0]:.2f} {load1[1]:.2f} {load1[2]:.2f}")
 
 
 def start_session(session, timeout_sec: float) -> str:
@@ -572,7 +612,11 @@ def main(argv=None) -> int:
 
     with reserve_domain_id(DOMAIN_IDS) as domain_id:
         os.environ["ROS_DOMAIN_ID"] = str(domain_id)       # before rclpy starts, for this process and the nodes
-        return run(args, domain_id)
+        if not args.baseline:
+            return 0 if run(args, domain_id) else 1
+        results = {"baseline": run(args, domain_id, "baseline"), "defaults": run(args, domain_id, "defaults")}
+        compare(results)
+        return 0 if all(results.values()) else 1
 
 
 if __name__ == "__main__":
