@@ -209,9 +209,15 @@ class SafetyMonitorNode(Node):
 
     # ------------------------------------------------------------- lockstep
     def _now(self) -> float:
-        """The time the monitor judges at: in lockstep the instant of the newest input judged
-        (never the node clock, which runs ahead of the judging by a step at times)."""
-        return self._instant_ns * 1e-9 if self._lockstep else self._clock_now()
+        """The time the monitor judges at: in lockstep the instant of the newest input judged (the
+        node clock runs ahead of the judging by a step at times, which would make the verdict
+        depend on arrival order), unless the node clock is ahead by more than the monitor's stall
+        threshold: then simulated time went on without the monitor (stopped, or out of step) and
+        it judges at the present, so that it sees the gap (901 monitor_not_run)."""
+        if not self._lockstep:
+            return self._clock_now()
+        instant, clock = self._instant_ns * 1e-9, self._clock_now()
+        return clock if clock - instant > self.monitor.stall_threshold else instant
 
     def _queue(self, name: str, message) -> None:
         self._queued[name].append(message)
