@@ -61,8 +61,8 @@ def child(kind: str) -> int:
             time.sleep(0.005)
         cpu = (time.process_time() - cpu0) / (time.monotonic() - wall0)
         print(f"  {kind:6s}: thread beside it ran {done[0]}/{ITERATIONS} iterations; wall timer fired {len(wall)}, "
-              f"sim-time timer {len(simulated)} (of ~{ITERATIONS // 2} each); messages taken {len(taken)}/"
-              f"{ITERATIONS // 10}; process CPU {cpu * 100:.0f} % of one core", flush=True)
+              f"sim-time timer {len(simulated)} (expected ~{ITERATIONS // 2} and {ITERATIONS // 10}); "
+              f"messages taken {len(taken)}/{ITERATIONS // 10}; process CPU {cpu * 100:.0f} % of one core", flush=True)
         os._exit(0)
 
     threading.Thread(target=beside, daemon=True).start()
