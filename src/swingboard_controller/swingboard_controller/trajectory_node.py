@@ -35,6 +35,10 @@ from swingboard_controller.therapy_profiles import (PROFILES, READ_ONLY, SETTING
 from swingboard_msgs.msg import BoardState, SafetyStatus, SessionStatus, TherapySetpoint
 from swingboard_msgs.srv import Command
 
+# s of wall clock between two board states beyond which the driver has waited out its lockstep
+# stall limit (driver lockstep_stall_limit, 2 s; a step takes milliseconds otherwise).
+LOCKSTEP_STALL_HINT = 1.0
+
 NODE_SPECS = (
     ParameterSpec("control_rate", 250.0, "Hz, rate of TherapySetpoint on wall time (the host control rate, = 1 / the "
                   "driver's control_period); on simulated time one per BoardState", 10.0, 2000.0, read_only=True),
@@ -87,6 +91,7 @@ class TrajectoryGeneratorNode(Node):
         self._safety_in_step = True
         self._previous_board_ns = -1
         self._pending_board = None
+        self._board_arrival = None                    # monotonic s of the last board state's arrival
         self._base = declare_parameters(self, NODE_SPECS)
         try:
             self._key = key_from_parameter(self._base["safety_key_file"])
@@ -156,10 +161,18 @@ class TrajectoryGeneratorNode(Node):
         if not self._lockstep:
             self._guarded("board state", lambda: self.session.observe_board(message.crank_angle))
             return
+        arrived, previous_arrival = time.monotonic(), self._board_arrival
+        self._board_arrival = arrived
         if self._pending_board is not None:          # the driver went on without the status
             self._safety_in_step = False
             pending, self._pending_board = self._pending_board, None
             self._lockstep_step(pending)
+        elif previous_arrival is not None and arrived - previous_arrival > LOCKSTEP_STALL_HINT:
+            # The driver waited out its stall limit before this board state: it went on without
+            # a participant, most likely the monitor this node waits for. Waiting for that status
+            # now would cost the simulation a second stall limit (the wall clock decides only here,
+            # in a run that has already lost a participant).
+            self._safety_in_step = False
         if (self._safety_in_step and self._previous_board_ns >= 0
                 and self._safety_answer_ns < self._previous_board_ns):
             self._pending_board = message
