@@ -216,8 +216,13 @@ class SafetyMonitorNode(Node):
         it judges at the present, so that it sees the gap (901 monitor_not_run)."""
         if not self._lockstep:
             return self._clock_now()
-        instant, clock = self._instant_ns * 1e-9, self._clock_now()
-        return clock if clock - instant > self.monitor.stall_threshold else instant
+        return self._judged_ns() * 1e-9
+
+    def _judged_ns(self) -> int:
+        """Lockstep: the instant judged (see :meth:`_now`), integer ns."""
+        clock_ns = self.get_clock().now().nanoseconds
+        late = clock_ns - self._instant_ns > self.monitor.stall_threshold * 1e9
+        return clock_ns if late else self._instant_ns
 
     def _queue(self, name: str, message) -> None:
         self._queued[name].append(message)
@@ -343,7 +348,7 @@ class SafetyMonitorNode(Node):
         now = self._now()
         now_ns = self.get_clock().now().nanoseconds
         if self._lockstep:
-            now_ns = self._instant_ns                   # the instant judged: the step this answers
+            now_ns = self._judged_ns()                  # the instant judged: the step this answers
             now = now_ns * 1e-9
         message = SafetyStatus(level=verdict.level, stop_category=verdict.stop_category, latched=verdict.latched)
         to_stamp(message.header.stamp, now_ns)
