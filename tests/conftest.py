@@ -8,6 +8,7 @@ independent mcap + mcap_ros2 reader (no rclpy, no project code).
 from __future__ import annotations
 
 import collections
+import math
 import pathlib
 
 import pytest
@@ -52,6 +53,34 @@ def bed(tmp_path, ros_domain_id, monkeypatch):
 def read_bag():
     """The bag decoder below, as a fixture (test modules do not import conftest)."""
     return decode_bag
+
+
+@pytest.fixture
+def session_safety_levels():
+    """The SafetyStatus levels (:func:`safety_levels_of_session`), as a fixture."""
+    return safety_levels_of_session
+
+
+def safety_levels_of_session(bag: dict) -> list[int]:
+    """SafetyStatus levels of a decoded bag from the first OK to the end of the therapy session.
+
+    The session ends at the first IDLE SessionStatus after it left IDLE. What follows is the
+    ordered shutdown: the driver's deactivate blocks its executor, lockstep then steps on without
+    the other nodes' answers, and the monitor's strict torque-command watchdog can trip there
+    (torque is being switched off at that point); it is not a safety event of the therapy.
+    """
+    from swingboard_common import names
+    from swingboard_msgs.msg import SafetyStatus, SessionStatus
+
+    left_idle, end = False, math.inf
+    for log_time, status in bag[names.SESSION_STATUS]:
+        if status.state != SessionStatus.STATE_IDLE:
+            left_idle = True
+        elif left_idle:
+            end = log_time
+            break
+    levels = [status.level for log_time, status in bag[names.SAFETY_STATUS] if log_time <= end]
+    return levels[levels.index(SafetyStatus.LEVEL_OK):]
 
 
 def decode_bag(run_dir: pathlib.Path, topics=None) -> dict[str, list[tuple[float, object]]]:

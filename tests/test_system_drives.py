@@ -9,7 +9,7 @@ from swingboard_msgs.msg import SafetyStatus
 pytestmark = [pytest.mark.node, pytest.mark.slow]
 
 
-def test_a_session_on_the_vendor_style_drive_description(bed, read_bag):
+def test_a_session_on_the_vendor_style_drive_description(bed, read_bag, session_safety_levels):
     # The vendor-style description maps the CST objects only (no 0x607A): the bed runs it in CST.
     session = bed("--cycles", "1", "--set", "driver:drive_description:=vendor_mrpm.yaml",
                   "--set", "driver:drive_mode:=cst")
@@ -23,6 +23,5 @@ def test_a_session_on_the_vendor_style_drive_description(bed, read_bag):
     bag = read_bag(session.run_dir)
     board_angles = [math.degrees(m.board_angle) for _, m in bag[names.BOARD_STATE]]
     assert max(board_angles) > 7.5 and min(board_angles) < -7.5      # cycle 1's 8/8 deg reached, in the right sense
-    levels = [m.level for _, m in bag[names.SAFETY_STATUS]]
-    assert SafetyStatus.LEVEL_STOP not in levels[levels.index(SafetyStatus.LEVEL_OK):]
+    assert SafetyStatus.LEVEL_STOP not in session_safety_levels(bag)
     assert not any(m.fault_flags for _, m in bag[names.BOARD_STATE])

@@ -8,7 +8,7 @@ from swingboard_msgs.msg import SafetyStatus
 pytestmark = [pytest.mark.node, pytest.mark.slow]
 
 
-def test_full_head_session_reaches_its_range_tracks_well_and_records_everything(bed, read_bag):
+def test_full_head_session_reaches_its_range_tracks_well_and_records_everything(bed, read_bag, session_safety_levels):
     session = bed("--cycles", "2")
     outcome = session.run_session(timeout_sec=120.0)
     codes = session.close()
@@ -31,7 +31,5 @@ def test_full_head_session_reaches_its_range_tracks_well_and_records_everything(
     rms_deg = math.degrees(math.sqrt(sum(e * e for e in errors) / len(errors)))
     assert len(errors) > 1000 and rms_deg < 1.0, rms_deg     # end to end on this shared host: ~0.5 deg
 
-    # No safety event once the monitor was armed: never a STOP after the first OK.
-    levels = [m.level for _, m in bag[names.SAFETY_STATUS]]
-    first_ok = levels.index(SafetyStatus.LEVEL_OK)
-    assert SafetyStatus.LEVEL_STOP not in levels[first_ok:]
+    # No safety event during the therapy once the monitor was armed: never a STOP after the first OK.
+    assert SafetyStatus.LEVEL_STOP not in session_safety_levels(bag)

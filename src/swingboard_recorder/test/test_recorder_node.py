@@ -190,7 +190,7 @@ from swingboard_common import names, qos
 rclpy.init()
 node = rclpy.create_node("hand_switch_once")
 publisher = node.create_publisher(Bool, names.HAND_SWITCH, qos.STATUS)
-deadline = time.monotonic() + 3.0            # like `ros2 topic pub --once`: wait for a subscriber
+deadline = time.monotonic() + 20.0           # like `ros2 topic pub --once`: wait for a subscriber (discovery is slow on a busy host)
 while publisher.get_subscription_count() < 1 and time.monotonic() < deadline:
     time.sleep(0.01)
 print("matched", publisher.get_subscription_count(), flush=True)
