@@ -12,6 +12,16 @@ A fault reset is sent only from Fault (CiA 402 transition 15): while the drive i
 reaction active the master waits, at most ``fault_reaction_timeout`` s, then reports the reset
 as failed (:attr:`PowerStateMachine.reset_outcome`). The machine takes ``now`` (s) and keeps no
 clock of its own.
+
+Quick stop active is left by disable voltage (transition 12) once the quick stop is finished:
+a drive with quick-stop option 1/2 (0x605A) goes to Switch on disabled by itself at standstill, one
+with option 5/6 stays in Quick stop active, powered, and sets statusword bit 10 (target reached)
+when the quick stop is finished and the drive is halted (CiA 402). The master sends quick stop
+while the ramp runs and disable voltage once bit 10 says it is finished, or once the drive has been
+in Quick stop active ``quick_stop_timeout`` s (a drive that never reports it): every stop the
+master asks for ends with the power stage off and the brake holding (Category 1: a controlled stop,
+then the power removed). Transition 16 (Quick stop active -> Operation enabled, options 5-8) is
+optional in CiA 402 and never used: the master re-enables from Switch on disabled.
 """
 from __future__ import annotations
 
@@ -175,13 +185,19 @@ class PowerStateMachine:
         s, how long bit 7 is held high.
     fault_reaction_timeout : float
         s, how long a reset waits for the drive to leave Fault reaction active.
+    quick_stop_timeout : float
+        s in Quick stop active after which the master sends disable voltage even though the drive
+        has not reported the quick stop finished (statusword bit 10).
     """
 
-    def __init__(self, reset_pulse_time: float = 0.005, fault_reaction_timeout: float = 1.0):
+    def __init__(self, reset_pulse_time: float = 0.005, fault_reaction_timeout: float = 1.0,
+                 quick_stop_timeout: float = 2.0):
         self.reset_pulse_time = reset_pulse_time
         self.fault_reaction_timeout = fault_reaction_timeout
+        self.quick_stop_timeout = quick_stop_timeout
         self._reset: dict | None = None
         self.reset_outcome: ResetOutcome | None = None
+        self._quick_stop_since: float | None = None
 
     def request_fault_reset(self, now: float = 0.0):
         """Start a fault reset at ``now`` (s); it acts once the drive is in Fault."""
@@ -192,13 +208,26 @@ class PowerStateMachine:
     def fault_reset_pending(self) -> bool:
         return self._reset is not None
 
-    def step(self, state: DriveState, target: Target, now: float = 0.0) -> int:
-        """The controlword for this cycle, given the drive's reported state, the target and ``now`` (s)."""
+    def step(self, state: DriveState, target: Target, now: float = 0.0, statusword: int = 0) -> int:
+        """The controlword for this cycle, given the drive's reported state, the target, ``now`` (s)
+        and the statusword it came from (bit 10 in Quick stop active: the quick stop is finished)."""
         if self._reset is not None:
             word = self._reset_step(state, now)
             if word is not None:
                 return word
+        if self._quick_stop_finished(state, statusword, now):
+            return CW_DISABLE_VOLTAGE              # transition 12: power stage off, the brake holds
         return _STEP.get(target, {}).get(state, CW_DISABLE_VOLTAGE)
+
+    def _quick_stop_finished(self, state: DriveState, statusword: int, now: float) -> bool:
+        """In Quick stop active: the drive reports the quick stop finished (bit 10; options 5-8
+        stay there), or it has been there ``quick_stop_timeout`` s."""
+        if state != DriveState.QUICK_STOP_ACTIVE:
+            self._quick_stop_since = None
+            return False
+        if self._quick_stop_since is None:
+            self._quick_stop_since = now
+        return bool(statusword & SW_TARGET_REACHED) or now - self._quick_stop_since >= self.quick_stop_timeout
 
     def _reset_step(self, state: DriveState, now: float) -> int | None:
         reset = self._reset
@@ -226,7 +255,8 @@ def drive_transition(state: DriveState, controlword: int, previous_controlword: 
                      fault_cause_present: bool = False) -> DriveState:
     """Drive side: the state after a controlword (CiA 402 transitions 2-12, 15, 16 excluded).
 
-    Quick stop active is left by the drive itself (quick-stop option 2) or by disable voltage.
+    Quick stop active is left by the drive itself (quick-stop options 1/2) or by disable voltage
+    (transition 12; the drive model stays there at standstill with options 5/6).
     Fault is left only on a rising edge of bit 7 while no fault cause is present.
     """
     if state == DriveState.FAULT:

@@ -33,7 +33,8 @@ before it enables and before it commands).
 
 Stops obey their option codes, with the time their ramp takes (issue 14): quick stop 0x605A
 (0: power off at once; 1/2: slow-down (0x6084, else 0x6085) / quick-stop ramp, then Switch on
-disabled; 5/6: the ramp, then Quick stop active holding at standstill), disable operation 0x605C
+disabled; 5/6: the ramp, then Quick stop active holding at standstill with statusword bit 10, until
+disable voltage), disable operation 0x605C
 (0: at once; 1: slow-down ramp, then Switched on), halt 0x605D (bit 8 in Operation enabled; 1/2:
 the ramp, then holding at standstill with the power stage on, statusword bit 10) and fault
 reaction 0x605E (0: torque off at once; 1/2: the ramp in Fault reaction active, then Fault).
@@ -176,7 +177,7 @@ class DriveModel:
         self.polarity_reversed = False             # 0x607E reverses position and velocity as reported
         self.warning = False                       # statusword bit 7
         self.internal_limit = False                # statusword bit 11
-        self.halted = False                        # halt reached standstill: statusword bit 10
+        self.halted = False                        # halt / quick stop 5-6 at standstill: statusword bit 10
         self.homing_attained = False               # homing mode: statusword bits 12 and 10
         self.homing_error = False                  # homing mode: statusword bit 13
         self._integral = 0.0                       # N*m, the velocity loop's integral
@@ -485,7 +486,9 @@ class DriveModel:
             return torque
         if ramp["then"] in POWERED:                # hold at standstill, power stage on
             self.state = ramp["then"]
-            self.halted = ramp["purpose"] == "halt"
+            # Bit 10: the halt, or a quick stop that stays in Quick stop active (0x605A 5/6), is
+            # finished and the drive is halted (CiA 402).
+            self.halted = ramp["purpose"] == "halt" or ramp["then"] == DriveState.QUICK_STOP_ACTIVE
             return torque
         self.state, self._ramp, self.halted = ramp["then"], None, False
         return 0.0

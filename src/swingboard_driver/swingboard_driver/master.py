@@ -105,6 +105,9 @@ class Supervision:
         (0 = the brake at once, as in CST).
     fault_reaction_timeout : float
         s a fault reset waits for the drive to leave Fault reaction active.
+    quick_stop_timeout : float
+        s in Quick stop active after which disable voltage is sent even if the drive has not
+        reported the quick stop finished (statusword bit 10, 0x605A options 5/6).
     reset_check_time : float
         s after the fault reset during which the drive must leave Fault.
     recover_window : float
@@ -135,6 +138,7 @@ class Supervision:
     acceleration_cutoff: float = 30.0
     command_hold_time: float = 0.0
     fault_reaction_timeout: float = 1.0
+    quick_stop_timeout: float = 2.0
     reset_check_time: float = 0.1
     recover_window: float = 0.1
     emcy_decision_time: float = 0.01
@@ -211,7 +215,8 @@ class DriveMaster:
         self.faults = FaultLatch()
         self.events: queue.SimpleQueue = queue.SimpleQueue()   # (text) for logs / /swingboard/events
         self.intent = Intent.DISABLED
-        self._psm = PowerStateMachine(fault_reaction_timeout=supervision.fault_reaction_timeout)
+        self._psm = PowerStateMachine(fault_reaction_timeout=supervision.fault_reaction_timeout,
+                                      quick_stop_timeout=supervision.quick_stop_timeout)
         self._requests: queue.SimpleQueue = queue.SimpleQueue()
         self._unwrapper = PositionUnwrapper()
         self._state = DriveState.UNKNOWN
@@ -282,7 +287,7 @@ class DriveMaster:
         self._waiting_for_mode = False
         target = self._target(inputs, now)
         self._track_enable(now, target)
-        controlword = self._psm.step(self._state, target, now)
+        controlword = self._psm.step(self._state, target, now, self._statusword)
         inhibit = inputs.inhibit_flags
         if self._pending_emcy:
             inhibit |= INHIBIT_EMCY_UNDECIDED

@@ -191,8 +191,11 @@ def test_fault_reaction_option_ramps_in_fault_reaction_active_and_recover_waits(
     assert bed.drive.state == DriveState.SWITCH_ON_DISABLED and abs(bed.drive.crank_velocity) < 0.05
 
 
-def test_quick_stop_option_6_holds_in_quick_stop_active(sim_bed):
-    """0x605A = 6: quick-stop ramp, then hold in Quick stop active (before: always Switch on disabled)."""
+def test_quick_stop_option_6_holds_in_quick_stop_active_until_the_master_disables(sim_bed):
+    """0x605A = 6: quick-stop ramp, then hold in Quick stop active, powered, reporting the finished
+    stop with statusword bit 10; the master then sends disable voltage (transition 12). Before
+    issue 14 the drive always went to Switch on disabled; before the master's fix it stayed in
+    Quick stop active for ever (test_quick_stop_options.py)."""
     bed = sim_bed(limits=dict(over_speed=10.0))
     write(bed, 0x605A, 6)
     bed.enable()
@@ -200,11 +203,10 @@ def test_quick_stop_option_6_holds_in_quick_stop_active(sim_bed):
     assert wait_for(lambda: bed.drive.crank_velocity > 0.3, timeout=3.0), bed.describe()
     bed.master.request("halt")
     assert wait_for(lambda: bed.drive.state == DriveState.QUICK_STOP_ACTIVE)
-    assert wait_for(lambda: bed.drive.state != DriveState.QUICK_STOP_ACTIVE or abs(bed.drive.crank_velocity) < 0.01,
-                    timeout=3.0)
-    # At standstill it stays there, powered (option 2 would end in Switch on disabled).
-    assert not wait_for(lambda: bed.drive.state != DriveState.QUICK_STOP_ACTIVE, timeout=0.5), bed.describe()
-    assert not bed.drive.brake_engaged
+    assert wait_for(lambda: bed.drive.state == DriveState.SWITCH_ON_DISABLED, timeout=3.0), bed.describe()
+    assert bed.drive.brake_engaged and abs(bed.drive.crank_velocity) < 0.05
+    # The stop ran its ramp in Quick stop active and ended on the drive's bit 10, not on a timeout.
+    assert any(o.drive_state == DriveState.QUICK_STOP_ACTIVE and o.statusword & 0x400 for o in bed.outputs)
 
 
 def test_a_stale_command_halts_with_the_power_stage_on(sim_bed):
