@@ -19,6 +19,8 @@ EDS plus what LocalNode does not do by itself.
   layout, any COB-ID, disabled ones silent); its units, polarity and encoder zero come from the
   drive description it is built for; an NMT stop or pre-operational while powered reacts as
   0x6007 says (1 fault, 2 disable voltage, 3 quick stop) and the crank keeps moving meanwhile.
+* EMCY only in NMT Pre-operational and Operational (CiA 301): a fault while Stopped (the 0x6007
+  fault on NMT stop, a limit while the crank runs on, an injected one) is raised without its EMCY.
 
 Deadlines run on the emulator's own clock: if the emulator's supervision thread itself was not
 scheduled (the whole process stalled), that time does not count, and while frames wait in its
@@ -209,7 +211,9 @@ class EmulatedDrive:
         """A warning (statusword bit 7, EMCY with ``register``): the drive keeps operating."""
         with self._lock:
             self.model.raise_warning(active)
-            self._send(pdo.EMCY_BASE + self.node_id, pdo.pack_emcy(error_code if active else 0, register if active else 0))
+            if self._emcy_allowed():
+                self._send(pdo.EMCY_BASE + self.node_id,
+                           pdo.pack_emcy(error_code if active else 0, register if active else 0))
 
     def set_patient_torque(self, torque: float):
         """External torque at the crank, N*m (patient resistance; + = counter-clockwise)."""
@@ -462,7 +466,14 @@ class EmulatedDrive:
             self._send_emcy(code)
 
     def _send_emcy(self, code: int):
-        self._send(pdo.EMCY_BASE + self.node_id, pdo.pack_emcy(code, self.model.error_register or 0x01))
+        if self._emcy_allowed():
+            self._send(pdo.EMCY_BASE + self.node_id, pdo.pack_emcy(code, self.model.error_register or 0x01))
+
+    def _emcy_allowed(self) -> bool:
+        """CiA 301: the EMCY service exists in NMT Pre-operational and Operational only; in Stopped
+        (and while initialising) the drive sends none. The fault itself still happens: 0x603F,
+        0x1001 and the statusword carry it, read once the master takes the drive out of Stopped."""
+        return self.nmt_state in (NMT_PRE_OPERATIONAL, NMT_OPERATIONAL)
 
     def _send(self, can_id: int, data: bytes):
         if can_id in self.drop_tx:
