@@ -15,6 +15,7 @@ drive:
     gear_ratio: 10.0                      # 0x6091, motor revolutions per crank revolution
     rated_torque: 1.27                    # N*m at the motor, 0x6076 (mN*m), checked at configure
     # position, velocity and acceleration: encoder increments (per s, per s^2)
+    max_motor_speed_unit: motor_rpm       # 0x6080 in rpm at the motor shaft (CiA 402); or velocity (0x606C's unit)
   polarity: normal                        # 0x607E untouched (reversed: 0xC0 and torque negated)
   crank_zero: {method: offset, position_offset: 0}   # position value at crank angle 0
   sdo:                                    # written in this order before NMT start

@@ -1,5 +1,5 @@
 # A second drive description: a drive in another unit system and PDO layout, the way drives of
-# other vendors come (velocity in 0.001 rpm at the crank shaft, a 20-bit encoder, an absolute
+# other vendors come (velocity, and max motor speed 0x6080, in 0.001 rpm at the crank shaft, a 20-bit encoder, an absolute
 # encoder with its zero elsewhere, the motor mounted reversed, vendor TPDOs 3 and 4 transmitting
 # until disabled). The emulated drive takes the same units (`emulation` says how it is built), so
 # the whole bed runs on it: run.sh --set driver:drive_description:=vendor_mrpm.yaml
@@ -18,6 +18,7 @@ drive:
     position_units_per_crank_rev: 10485760        # increments of the motor encoder
     velocity_units_per_crank_rev_s: 60000.0       # 0.001 rpm at the crank shaft (1 rev/s = 60000)
     acceleration_units_per_crank_rev_s2: 1000.0   # 0.001 rev/s^2 at the crank shaft
+    max_motor_speed_unit: velocity        # 0x6080 in the velocity unit (0.001 rpm at the crank shaft), not motor rpm
     si_units:
       0x60A8: 0x00B50000                  # increments
       0x60A9: 0xFDB44700                  # 1e-3 rev/min

@@ -51,7 +51,7 @@ class LinkSettings:
     rpdo_deadline: float = 0.02            # s, RPDO1 event timer (deadline) on the drive (0x1400:5)
     max_torque_per_mille: int = 2000       # 0x6072
     quick_stop_deceleration: float = 4.0   # rad/s^2 at the crank (0x6085)
-    max_crank_speed_rpm: float = 24.0      # crank rpm (0x6080 = x gear ratio, motor rpm)
+    max_crank_speed_rpm: float = 24.0      # crank rpm (0x6080 in the description's max_motor_speed_unit)
     bootup_timeout: float = 2.0            # s
     sdo_timeout: float = 0.3               # s per SDO request
     mode: int = MODE_CYCLIC_SYNCHRONOUS_TORQUE   # 0x6060: 8 CSP, 9 CSV, 10 CST
@@ -89,7 +89,7 @@ def drive_objects(settings: LinkSettings, scaling: DriveScaling,
     value, index = interpolation_period(s.cycle_period)
     return [
         (0x6072, 0, s.max_torque_per_mille),
-        (0x6080, 0, round(scaling.crank_rpm_to_motor_rpm(s.max_crank_speed_rpm))),
+        (0x6080, 0, round(scaling.max_speed_raw(s.max_crank_speed_rpm * 2.0 * math.pi / 60.0))),
         (0x6085, 0, round(scaling.crank_acceleration_to_increments(s.quick_stop_deceleration))),
         (0x60FB, 1, round(s.position_gain * 1e3)),
         (0x60F9, 1, round(s.velocity_gain / scaling.gear_ratio ** 2 * 1e6)),
@@ -128,7 +128,7 @@ def derived_values(settings: LinkSettings, scaling: DriveScaling) -> dict:
             "heartbeat_producer": round(s.drive_heartbeat_period * 1000),
             "heartbeat_consumer": s.master_node_id << 16 | consumer_ms,
             "max_torque": abs(s.max_torque_per_mille),
-            "max_motor_speed": round(scaling.crank_rpm_to_motor_rpm(s.max_crank_speed_rpm)),
+            "max_motor_speed": round(scaling.max_speed_raw(s.max_crank_speed_rpm * 2.0 * math.pi / 60.0)),
             "quick_stop_deceleration": round(scaling.crank_acceleration_to_increments(s.quick_stop_deceleration))}
 
 

@@ -116,7 +116,8 @@ def read_units(node, description: DriveDescription) -> DriveScaling:
                                  f"({describe_si_unit(value)}); the description says 0x{want:08X} "
                                  f"({describe_si_unit(want)})")
     try:
-        measured = scaling_from_factor_group(reader, expected.position_zero, expected.torque_sign)
+        measured = scaling_from_factor_group(reader, expected.position_zero, expected.torque_sign,
+                                             expected.max_speed_unit)
     except UnitsError as error:
         raise ConfigureError(f"drive {node.id}: {error}") from error
     for name, index, got, want in (

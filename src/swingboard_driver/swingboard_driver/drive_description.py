@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 
 import yaml
 
-from .units import DriveScaling
+from .units import MAX_SPEED_UNITS, DriveScaling
 
 DERIVED_VALUES = {
     "sync_cob_id": "0x1005, the SYNC COB-ID (0x80)",
@@ -28,7 +28,7 @@ DERIVED_VALUES = {
     "heartbeat_producer": "0x1017, drive_heartbeat_period in ms",
     "heartbeat_consumer": "0x1016:1, master node id << 16 | master heartbeat x timeout factor in ms",
     "max_torque": "0x6072, max_torque in the drive's torque unit",
-    "max_motor_speed": "0x6080, over_speed at the crank in motor rpm",
+    "max_motor_speed": "0x6080, over_speed at the crank in the unit of units.max_motor_speed_unit",
     "quick_stop_deceleration": "0x6085, quick_stop_deceleration in the drive's acceleration unit",
 }
 TPDO_DEFAULT_BASE = {1: 0x180, 2: 0x280, 3: 0x380, 4: 0x480}
@@ -122,6 +122,9 @@ class UnitsSpec:
         Units of 0x6064, 0x606C, 0x6085 per crank revolution (per s, per s^2); None = increments.
     si_units : dict
         Expected 0x60A8/0x60A9/0x60AA values ({index: value}); checked when given.
+    max_motor_speed_unit : str
+        Unit of max motor speed 0x6080 (required in the file): "motor_rpm" (rpm at the motor
+        shaft, CiA 402) or "velocity" (the unit of 0x606C). The factor group does not give it.
     """
 
     source: str = "description"
@@ -132,6 +135,7 @@ class UnitsSpec:
     velocity_units_per_crank_rev_s: float | None = None
     acceleration_units_per_crank_rev_s2: float | None = None
     si_units: dict = field(default_factory=dict)
+    max_motor_speed_unit: str = "motor_rpm"
 
 
 @dataclass(frozen=True)
@@ -184,7 +188,7 @@ class DriveDescription:
         return DriveScaling(u.encoder_increments_per_rev, u.gear_ratio, u.rated_torque,
                             u.position_units_per_crank_rev, u.velocity_units_per_crank_rev_s,
                             u.acceleration_units_per_crank_rev_s2, self.position_zero,
-                            -1 if self.polarity == "reversed" else 1)
+                            -1 if self.polarity == "reversed" else 1, u.max_motor_speed_unit)
 
     @property
     def position_zero(self) -> int:
@@ -438,8 +442,15 @@ def _units(reader, section, od) -> UnitsSpec:
     if not isinstance(section, dict):
         reader.fail("drive.units", "must be a mapping")
     names = ("source", "encoder_increments_per_rev", "gear_ratio", "rated_torque", "position_units_per_crank_rev",
-             "velocity_units_per_crank_rev_s", "acceleration_units_per_crank_rev_s2", "si_units")
+             "velocity_units_per_crank_rev_s", "acceleration_units_per_crank_rev_s2", "si_units",
+             "max_motor_speed_unit")
     reader.known(section, "drive.units", names)
+    speed_unit = section.get("max_motor_speed_unit")
+    if speed_unit not in MAX_SPEED_UNITS:
+        said = "missing" if speed_unit is None else f"{speed_unit!r} is not a known unit"
+        reader.fail("drive.units.max_motor_speed_unit",
+                    f"{said}: state the unit of 0x6080 (max motor speed), drives differ: "
+                    + "; ".join(f"{name} = {meaning}" for name, meaning in MAX_SPEED_UNITS.items()))
     source = section.get("source", "description")
     if source not in UNIT_SOURCES:
         reader.fail("drive.units.source", f"{source!r} is not one of {', '.join(UNIT_SOURCES)}")
@@ -460,7 +471,7 @@ def _units(reader, section, od) -> UnitsSpec:
                      reader.number(section, "drive.units.position_units_per_crank_rev", optional=True),
                      reader.number(section, "drive.units.velocity_units_per_crank_rev_s", optional=True),
                      reader.number(section, "drive.units.acceleration_units_per_crank_rev_s2", optional=True),
-                     dict(si_units))
+                     dict(si_units), speed_unit)
     return spec
 
 

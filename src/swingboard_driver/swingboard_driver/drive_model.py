@@ -86,7 +86,7 @@ class DriveModelConfig:
     position_gain : float
         1/s, the position loop gain (0x60FB:1).
     max_motor_speed : float
-        rpm at the motor, 0x6080.
+        0x6080, in the unit of the drive's ``scaling.max_speed_unit`` (rpm at the motor by default).
     overspeed_factor : float
         The drive faults beyond this multiple of 0x6080.
     position_limits : tuple of int
@@ -345,7 +345,7 @@ class DriveModel:
     @property
     def max_crank_speed(self) -> float:
         """rad/s at the crank of 0x6080."""
-        return self.config.max_motor_speed * 2.0 * math.pi / 60.0 / self.scaling.gear_ratio
+        return self.scaling.crank_max_speed(self.config.max_motor_speed)
 
     # -- the SYNC step ----------------------------------------------------------------------
     def sync(self, dt: float) -> tuple[Tpdo1, Tpdo2]:

@@ -114,7 +114,7 @@ def emulated_units(description: DriveDescription | None, fallback: DriveScaling)
     zero = int(emulation.get("position_at_crank_zero", description.position_zero))
     scaling = DriveScaling(u.encoder_increments_per_rev, u.gear_ratio, u.rated_torque, u.position_units_per_crank_rev,
                            u.velocity_units_per_crank_rev_s, u.acceleration_units_per_crank_rev_s2, zero,
-                           -1 if reversed_motor else 1)
+                           -1 if reversed_motor else 1, u.max_motor_speed_unit)
     objects = {(0x608F, 1): u.encoder_increments_per_rev, (0x608F, 2): 1,
                (0x6091, 1): round(u.gear_ratio * 1000), (0x6091, 2): 1000,
                (0x6076, 0): round(u.rated_torque * 1000)}

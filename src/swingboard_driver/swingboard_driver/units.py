@@ -14,6 +14,10 @@ Conventions
   the encoder's, a crank zero (the position value at crank angle 0) and a reversed torque sign (a
   motor mounted the other way round; 0x607E reverses position and velocity on the drive, never the
   torque). :func:`scaling_from_factor_group` derives them from the drive's factor group.
+* Max motor speed 0x6080 has a unit of its own, which drives do not agree on: CiA 402 and most
+  manuals give rpm at the motor shaft (``motor_rpm``), others use their velocity unit (that of
+  0x606C, ``velocity``; e.g. 0.1 um/s on Beckhoff's AX8000). The drive description states it
+  (``units.max_motor_speed_unit``); the factor group does not cover it.
 """
 from __future__ import annotations
 
@@ -21,6 +25,9 @@ import math
 from dataclasses import dataclass
 
 INT32_SPAN = 1 << 32
+# Units of max motor speed 0x6080: rpm at the motor shaft (CiA 402), or the velocity unit of 0x606C.
+MAX_SPEED_UNITS = {"motor_rpm": "rpm at the motor shaft (CiA 402)",
+                   "velocity": "the drive's velocity unit (that of 0x606C, velocity_units_per_crank_rev_s)"}
 INT16_MIN, INT16_MAX = -(1 << 15), (1 << 15) - 1
 
 
@@ -47,6 +54,9 @@ class DriveScaling:
         Position value (drive units) at crank angle 0 (crank zero of an absolute encoder).
     torque_sign : int
         +1, or -1 when positive drive torque turns the crank clockwise (motor mounted reversed).
+    max_speed_unit : str
+        Unit of max motor speed 0x6080: "motor_rpm" (rpm at the motor shaft) or "velocity" (the
+        unit of 0x606C); see :data:`MAX_SPEED_UNITS`.
     """
 
     encoder_increments_per_rev: int
@@ -57,6 +67,7 @@ class DriveScaling:
     acceleration_units_per_crank_rev_s2: float | None = None
     position_zero: int = 0
     torque_sign: int = 1
+    max_speed_unit: str = "motor_rpm"
 
     def __post_init__(self):
         if self.encoder_increments_per_rev <= 0:
@@ -72,6 +83,8 @@ class DriveScaling:
                 raise ValueError(f"{name} must be > 0, got {value}")
         if self.torque_sign not in (1, -1):
             raise ValueError(f"torque_sign must be 1 or -1, got {self.torque_sign}")
+        if self.max_speed_unit not in MAX_SPEED_UNITS:
+            raise ValueError(f"max_speed_unit must be one of {', '.join(MAX_SPEED_UNITS)}, got {self.max_speed_unit!r}")
 
     @property
     def increments_per_crank_rad(self) -> float:
@@ -128,8 +141,23 @@ class DriveScaling:
         return max(INT16_MIN, min(INT16_MAX, raw))
 
     def crank_rpm_to_motor_rpm(self, crank_rpm: float) -> float:
-        """Motor speed (rpm, the unit of 0x6080) for a crank speed in rpm."""
+        """Motor speed (rpm at the motor shaft) for a crank speed in rpm."""
         return crank_rpm * self.gear_ratio
+
+    @property
+    def max_speed_units_per_crank_rad_s(self) -> float:
+        """Units of max motor speed 0x6080 per rad/s at the crank (``max_speed_unit``)."""
+        if self.max_speed_unit == "velocity":
+            return self.velocity_units_per_crank_rad_s
+        return self.gear_ratio * 60.0 / (2.0 * math.pi)
+
+    def max_speed_raw(self, crank_speed: float) -> float:
+        """0x6080 (not rounded) for a crank speed in rad/s."""
+        return crank_speed * self.max_speed_units_per_crank_rad_s
+
+    def crank_max_speed(self, raw: int | float) -> float:
+        """Crank speed (rad/s) of a 0x6080 value."""
+        return raw / self.max_speed_units_per_crank_rad_s
 
     def crank_acceleration_to_increments(self, crank_acceleration: float) -> float:
         """Acceleration in drive units of 0x6085 for rad/s^2 at the crank."""
@@ -218,7 +246,8 @@ def _units_per_crank_rev(value: int, index: int, increments_per_crank_rev: float
     return per_rev / 10.0 ** prefix
 
 
-def scaling_from_factor_group(read, position_zero: int = 0, torque_sign: int = 1) -> DriveScaling:
+def scaling_from_factor_group(read, position_zero: int = 0, torque_sign: int = 1,
+                              max_speed_unit: str = "motor_rpm") -> DriveScaling:
     """The drive's units from its factor group.
 
     Parameters
@@ -226,8 +255,9 @@ def scaling_from_factor_group(read, position_zero: int = 0, torque_sign: int = 1
     read : callable
         ``read(index, subindex) -> int`` (an SDO upload) for 0x608F:1/2, 0x6091:1/2, 0x60A8,
         0x60A9, 0x60AA and 0x6076 (mN*m).
-    position_zero, torque_sign
-        As in :class:`DriveScaling` (the description's crank zero and polarity).
+    position_zero, torque_sign, max_speed_unit
+        As in :class:`DriveScaling` (the description's crank zero, polarity and 0x6080 unit: the
+        factor group does not give the unit of 0x6080).
 
     Returns
     -------
@@ -240,4 +270,4 @@ def scaling_from_factor_group(read, position_zero: int = 0, torque_sign: int = 1
     velocity = _units_per_crank_rev(read(0x60A9, 0), 0x60A9, per_rev, 1)
     acceleration = _units_per_crank_rev(read(0x60AA, 0), 0x60AA, per_rev, 2)
     return DriveScaling(round(increments), gear_ratio, read(0x6076, 0) / 1000.0, position, velocity,
-                        acceleration, position_zero, torque_sign)
+                        acceleration, position_zero, torque_sign, max_speed_unit)
