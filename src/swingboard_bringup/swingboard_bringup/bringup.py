@@ -403,12 +403,18 @@ def _report(run_dir: pathlib.Path) -> None:
         print(f"report: {report_dir}")
 
 
+def panel_argv(port: int, run_dir: pathlib.Path) -> list[str]:
+    """``swingboard panel`` of this bed: its port, the report to link, the bed's safety key."""
+    return [str(pathlib.Path(sys.prefix) / "bin" / "swingboard"), "panel", "--port", str(port),
+            "--report-dir", str(run_dir / "report"),
+            "--safety-key-file", str(run_dir / safety_auth.KEY_FILE_NAME)]
+
+
 def _start_panel(port: int, run_dir: pathlib.Path) -> subprocess.Popen:
     """``swingboard panel`` for this bed (its own process group, ended by PID)."""
     log = open(run_dir / "logs" / "panel.log", "ab")
     try:
-        process = subprocess.Popen([str(pathlib.Path(sys.prefix) / "bin" / "swingboard"), "panel", "--port",
-                                    str(port), "--report-dir", str(run_dir / "report")],
+        process = subprocess.Popen(panel_argv(port, run_dir),
                                    stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
                                    start_new_session=True)
     finally:

@@ -12,6 +12,11 @@ included) only after the node answered: the page changes nothing on its own.
 One thread owns the ROS client: it spins, takes the newest board state and setpoint every
 ``SAMPLE_PERIOD`` (from subscriptions no executor runs, so the 1 kHz topics cost no executor
 rounds), and runs the controls the web handlers hand it, one at a time.
+
+SafetyStatus is verified with the bed's key (``--safety-key-file``; ``swingboard-session --panel``
+passes the run directory's): only an authentic, newer status is shown as the bed's and counts as
+its heartbeat; one that fails is ignored and counted on the page. Without a key the status is shown
+marked "not verified" (:mod:`~swingboard_bringup.panel_model`).
 """
 from __future__ import annotations
 
@@ -40,10 +45,13 @@ SERVICE_TIMEOUT = 5.0    # s a control waits for the node's answer
 class RosWorker(threading.Thread):
     """The panel's ROS side in its own thread (see the module docstring)."""
 
-    def __init__(self, model: PanelModel, clock=time.monotonic):
+    def __init__(self, model: PanelModel, clock=time.monotonic, safety_key: bytes | None = None):
+        from swingboard_common.safety_auth import StatusAuthenticator
+
         super().__init__(name="panel-ros", daemon=True)
         self.model = model
         self.clock = clock
+        self.authenticator = StatusAuthenticator(safety_key)
         self.lock = threading.Lock()
         self._jobs: queue.Queue = queue.Queue()
         self._stop = threading.Event()
@@ -133,8 +141,14 @@ class RosWorker(threading.Thread):
         causes = [Cause(fault.name, fault.text, {0: "OK", 1: "WARN", 2: "STOP"}.get(fault.level, "?"))
                   for fault in message.active_faults]
         with self.lock:
-            self.model.update_safety(self.clock(), level=message.level, stop_category=message.stop_category,
-                                     latched=message.latched, causes=causes)
+            if not self.authenticator.enabled:
+                self.model.update_safety(self.clock(), level=message.level, stop_category=message.stop_category,
+                                         latched=message.latched, causes=causes, auth="no key")
+            elif self.authenticator.accept_safety(message):
+                self.model.update_safety(self.clock(), level=message.level, stop_category=message.stop_category,
+                                         latched=message.latched, causes=causes, auth="verified")
+            else:
+                self.model.reject_safety(self.clock(), level=message.level)
 
     def snapshot(self) -> dict:
         with self.lock:
@@ -304,6 +318,9 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--token", help="access token required on every request (mandatory off loopback); "
                                         "'generate' makes one")
     parser.add_argument("--report-dir", type=pathlib.Path, help="where the session report will appear (linked)")
+    parser.add_argument("--safety-key-file", type=pathlib.Path,
+                        help="the bed's safety key (<run directory>/safety.key): SafetyStatus is shown only "
+                             "when its MAC verifies; without it every status is marked 'not verified'")
     return parser
 
 
@@ -318,7 +335,7 @@ def check_binding(host: str, token: str | None) -> str | None:
 
 
 def main(argv=None) -> int:
-    """``swingboard panel [--host H] [--port P] [--token T] [--report-dir DIR]``."""
+    """``swingboard panel [--host H] [--port P] [--token T] [--report-dir DIR] [--safety-key-file KEY]``."""
     from aiohttp import web
 
     args = _parser().parse_args(argv)
@@ -327,7 +344,15 @@ def main(argv=None) -> int:
     except ValueError as error:
         print(f"swingboard panel: {error}", file=sys.stderr)
         return 2
-    worker = RosWorker(PanelModel())
+    key = None
+    if args.safety_key_file is not None:
+        from swingboard_common.safety_auth import SafetyKeyError, load_key
+        try:
+            key = load_key(args.safety_key_file)
+        except SafetyKeyError as error:
+            print(f"swingboard panel: {error}", file=sys.stderr)
+            return 2
+    worker = RosWorker(PanelModel(), safety_key=key)
     worker.start()
     worker.ready.wait(30.0)
     if worker.error is not None:

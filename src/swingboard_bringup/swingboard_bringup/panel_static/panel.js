@@ -40,8 +40,10 @@ function render(p) {
   $("session-range").textContent = s ? `+${s.range_flexion_deg.toFixed(1)} / ${s.range_extension_deg.toFixed(1)} deg` : "-";
   $("session-event").textContent = s ? (s.last_event || "-") : "-";
   const f = p.safety, level = $("safety-level");
-  level.className = "level " + (f && bedUp ? f.level : "unknown");
-  level.textContent = f ? f.level + (f.latched ? " (latched)" : "") : "-";
+  // A status the panel could not verify is never shown as a plain OK (docs/panel-and-live-view.md).
+  level.className = "level " + (f && bedUp ? (f.verified ? f.level : "unverified") : "unknown");
+  level.textContent = f ? f.level + (f.latched ? " (latched)" : "") + (f.verified ? "" : " - not verified") : "-";
+  $("safety-auth").textContent = [f ? f.auth : "", p.ignored ? p.ignored.text : ""].filter(Boolean).join("; ");
   $("safety-category").textContent = f && f.level === "STOP" ? f.stop_category : "";
   const causes = $("safety-causes");
   causes.replaceChildren(...(f ? f.causes : []).map((c) => {
