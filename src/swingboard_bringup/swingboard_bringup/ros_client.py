@@ -35,7 +35,11 @@ class RosClient(contextlib.AbstractContextManager):
 
     def __init__(self, name: str = "swingboard_cli", own_signals: bool = False):
         self.context = Context()
-        rclpy.init(context=self.context,
+        # No command-line arguments for rcl: by default rclpy hands it sys.argv, and rcl takes every
+        # argument before --ros-args that looks like NAME:=VALUE for a remap rule in its deprecated
+        # form (it applies it and warns "Found remap rule ... This syntax is deprecated"): the
+        # session's own "--set driver:drive_mode:=csp" did. The tools take no ROS arguments.
+        rclpy.init(args=[], context=self.context,
                    signal_handler_options=SignalHandlerOptions.NO if own_signals else None)
         self.node = Node(f"{name}_{os.getpid()}", context=self.context,
                          start_parameter_services=False)

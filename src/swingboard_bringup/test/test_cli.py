@@ -90,3 +90,18 @@ def test_session_course_id_is_an_id_not_free_text(capsys):
         with pytest.raises(SystemExit):
             bringup.parse_args(["--course-id", bad])
         assert "--course-id" in capsys.readouterr().err
+
+
+def test_a_set_assignment_on_the_tools_command_line_is_no_remap_rule_for_rcl(ros_env):
+    """``swingboard-session --set driver:drive_mode:=csp``: rcl took the NAME:=VALUE of the session's
+    own sys.argv for a remap rule in its deprecated form and warned "Found remap rule ... This syntax
+    is deprecated" (rclpy hands rcl sys.argv unless told otherwise)."""
+    script = ("import sys\n"
+              "sys.argv = ['swingboard-session', '--set', 'driver:drive_mode:=csp']\n"
+              "from swingboard_bringup.ros_client import RosClient\n"
+              "with RosClient('argv_probe', own_signals=True) as client:\n"
+              "    print('client up', client.node.get_name().startswith('argv_probe'))\n")
+    result = subprocess.run([sys.executable, "-c", script], env=ros_env, capture_output=True, text=True, timeout=60)
+    assert result.returncode == 0, result.stderr
+    assert "client up True" in result.stdout, result.stdout
+    assert "deprecated" not in result.stderr and "remap rule" not in result.stderr, result.stderr
