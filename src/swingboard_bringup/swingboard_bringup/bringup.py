@@ -151,13 +151,14 @@ class Session:
         return getattr(self.args, "start_at", -1.0)
 
     # --- bring-up -------------------------------------------------------------------------
-    def start_nodes(self, config_dir: pathlib.Path) -> None:
+    def start_nodes(self, config_dir: pathlib.Path, gated: bool = False) -> None:
+        """Start every node; ``gated``: each waits at its start gate before joining the domain."""
         # The bed's safety key (mode 0600): the safety heartbeat and SessionStatus are authenticated.
         key = self.run_dir / safety_auth.KEY_FILE_NAME
         if not key.exists():
             safety_auth.create_key_file(self.run_dir)
         for launch in planned_nodes(self.args, config_dir, self.run_dir, safety_key_file=key):
-            self.processes.start(launch.name, executable_argv(launch))
+            self.processes.start(launch.name, executable_argv(launch), gated=gated)
 
     def _check_alive(self) -> None:
         dead = self.processes.dead()
@@ -274,9 +275,13 @@ class Session:
     def bring_up(self, config_dir: pathlib.Path) -> None:
         """Start every node, wait until ready, enable the driver, wait for the safety OK."""
         self.client = RosClient("swingboard_session", own_signals=True)
+        # The nodes start (their imports take seconds) while the domain check waits for discovery;
+        # each waits at its start gate and joins the domain only once the check has passed, so no
+        # node of this bed is ever on a domain another bed is on (and none is seen by the check).
+        self.start_nodes(config_dir, gated=True)
         self.check_domain_free()
+        self.processes.open_gates()
         self.watch()
-        self.start_nodes(config_dir)
         self.wait_ready()
         self.driver_transition(Transition.TRANSITION_CONFIGURE, "configure")
         self.driver_transition(Transition.TRANSITION_ACTIVATE, "activate")

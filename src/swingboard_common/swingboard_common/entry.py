@@ -12,10 +12,12 @@ process asks for SIGTERM when its parent dies (``prctl(PR_SET_PDEATHSIG)``), so 
 ``swingboard-session`` ends every node through its normal shutdown path (the driver stops the
 crank and disables the drive); a supervisor that exported ``SWINGBOARD_SUPERVISOR_PID`` and is
 already gone when the node starts makes the node exit at once. SIGHUP (a closed terminal, a dead
-session leader) is handled like SIGTERM.
+session leader) is handled like SIGTERM. A node started behind the supervisor's start gate
+(:func:`wait_for_start_gate`) joins the ROS domain only once the gate opens.
 """
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import os
 import pathlib
@@ -76,6 +78,10 @@ def run_node(make_node: Callable[[], "rclpy.node.Node"], args=None, threads: int
         print(f"{_program_name()}: error: supervisor {os.environ.get(SUPERVISOR_ENV)} is gone; not starting",
               file=sys.stderr)
         return 1
+    if not wait_for_start_gate():
+        print(f"{_program_name()}: not started: the supervisor closed the start gate (bring-up refused)",
+              file=sys.stderr)
+        return 1
     rclpy.init(args=sys.argv if args is None else args)
     node = None
     code = 0
@@ -105,7 +111,34 @@ def run_node(make_node: Callable[[], "rclpy.node.Node"], args=None, threads: int
 
 
 SUPERVISOR_ENV = "SWINGBOARD_SUPERVISOR_PID"
+START_GATE_ENV = "SWINGBOARD_START_GATE"
 _PR_SET_PDEATHSIG = 1
+
+
+def wait_for_start_gate() -> bool:
+    """Wait at the supervisor's start gate, before joining the ROS domain.
+
+    ``swingboard-session`` starts the nodes while it checks that no other bed is on its domain
+    (that check waits for discovery), so their start-up (imports) overlaps the check; a node may
+    join the domain only once the check has passed. ``SWINGBOARD_START_GATE`` names an inherited
+    pipe (its read end's file descriptor): one byte ``1`` opens the gate; end of file (the
+    supervisor refused the bring-up, or died) keeps it shut. Without the variable: no gate.
+
+    Returns
+    -------
+    bool
+        True to go on (no gate, or the gate opened), False to exit without having joined.
+    """
+    fd = os.environ.pop(START_GATE_ENV, "")
+    if not fd.isdigit():
+        return True
+    try:
+        opened = os.read(int(fd), 1) == b"1"
+    except OSError:
+        opened = False
+    with contextlib.suppress(OSError):
+        os.close(int(fd))
+    return opened
 
 
 def supervise() -> bool:
