@@ -8,7 +8,6 @@ independent mcap + mcap_ros2 reader (no rclpy, no project code).
 from __future__ import annotations
 
 import collections
-import math
 import pathlib
 
 import pytest
@@ -62,24 +61,16 @@ def session_safety_levels():
 
 
 def safety_levels_of_session(bag: dict) -> list[int]:
-    """SafetyStatus levels of a decoded bag from the first OK to the end of the therapy session.
+    """SafetyStatus levels of a decoded bag from the first OK to the end of the record.
 
-    The session ends at the first IDLE SessionStatus after it left IDLE. What follows is the
-    ordered shutdown: the driver's deactivate blocks its executor, lockstep then steps on without
-    the other nodes' answers, and the monitor's strict torque-command watchdog can trip there
-    (torque is being switched off at that point); it is not a safety event of the therapy.
+    The whole record counts, the ordered shutdown included: the driver's deactivate (a quick
+    stop) no longer lets the lockstep step on without the other nodes' answers (its inputs are
+    taken on their own executor thread), so no watchdog may trip after the session is IDLE.
     """
     from swingboard_common import names
-    from swingboard_msgs.msg import SafetyStatus, SessionStatus
+    from swingboard_msgs.msg import SafetyStatus
 
-    left_idle, end = False, math.inf
-    for log_time, status in bag[names.SESSION_STATUS]:
-        if status.state != SessionStatus.STATE_IDLE:
-            left_idle = True
-        elif left_idle:
-            end = log_time
-            break
-    levels = [status.level for log_time, status in bag[names.SAFETY_STATUS] if log_time <= end]
+    levels = [status.level for _, status in bag[names.SAFETY_STATUS]]
     return levels[levels.index(SafetyStatus.LEVEL_OK):]
 
 

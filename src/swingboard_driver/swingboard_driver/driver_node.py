@@ -150,6 +150,9 @@ SPECS = [
 ]
 SPEC_BY_NAME = {spec.name: spec for spec in SPECS}
 EVENT_PERIOD = 0.05
+# s between two takes of the inputs while a request blocks the executor thread (a lockstep step
+# waits for them: this bounds what the wait adds to a step).
+INPUT_POLL = 0.0005
 # What a lockstep step waits for: the answers of the participants to the last BoardState.
 LOCKSTEP_INPUTS = (names.TORQUE_COMMAND, names.SETPOINT, names.SAFETY_STATUS)
 # /clock: reliable (best-effort readers such as rclpy's TimeSource match it), the newest only.
@@ -186,16 +189,20 @@ class DriverNode(LifecycleNode):
         self._inputs = StepInputs(LOCKSTEP_INPUTS)
         self._latest: dict = {}              # lockstep: topic -> newest message, taken at the step
         self._taken: dict = {}               # lockstep: topic -> the message last handed to the gate
-        self._answers_held = None            # lockstep: topics not waited for while a request blocks
         self._activated = False
         self._clock_publisher = self.create_publisher(Clock, "/clock", CLOCK_QOS)
         self._board_publisher = self.create_publisher(BoardState, names.BOARD_STATE, qos.CONTROL)
         self._joint_publisher = self.create_publisher(JointState, names.JOINT_STATES, qos.CONTROL)
         self._diagnostics_publisher = self.create_publisher(DiagnosticArray, names.DIAGNOSTICS, 10)
         self._events_publisher = self.create_publisher(String, names.EVENTS, qos.STATUS)
-        self.create_subscription(TorqueCommand, names.TORQUE_COMMAND, self._on_torque_command, qos.CONTROL_LATEST)
-        self.create_subscription(SafetyStatus, names.SAFETY_STATUS, self._on_safety_status, qos.STATUS)
-        self.create_subscription(TherapySetpoint, names.SETPOINT, self._on_setpoint, qos.CONTROL_LATEST)
+        # The inputs (in lockstep: the participants' answers). A request that blocks the executor
+        # thread (a transition's quick stop, a service waiting for the cyclic loop) takes them
+        # itself while it waits (_take_inputs), so the lockstep steps still wait for the answers.
+        self._input_subscriptions = (
+            self.create_subscription(TorqueCommand, names.TORQUE_COMMAND, self._on_torque_command, qos.CONTROL_LATEST),
+            self.create_subscription(SafetyStatus, names.SAFETY_STATUS, self._on_safety_status, qos.STATUS),
+            self.create_subscription(TherapySetpoint, names.SETPOINT, self._on_setpoint, qos.CONTROL_LATEST))
+        self._executor_stopped = False       # set when the process ends: no input is taken any more
         self.create_service(Trigger, names.DRIVER_INIT, self._on_init)
         self.create_service(Trigger, names.DRIVER_ENABLE, self._on_enable)
         self.create_service(Trigger, names.DRIVER_HALT, self._on_halt)
@@ -290,19 +297,18 @@ class DriverNode(LifecycleNode):
         if not ok:
             self.get_logger().error(f"activate refused: {message}")
             return TransitionCallbackReturn.FAILURE
-        deadline = time.monotonic() + self.values["enable_timeout"] + 0.5
-        while time.monotonic() < deadline:
+        def settled():
             output = self._master.last_output
-            if self._master.faults:
-                break
-            if output is not None and output.drive_state == DriveState.OPERATION_ENABLED:
+            return bool(self._master.faults) or output is not None and (
+                output.drive_state == DriveState.OPERATION_ENABLED or output.inhibit_flags & INHIBIT_SAFETY_NOT_OK)
+
+        if self._wait_for(settled, self.values["enable_timeout"] + 0.5) and not self._master.faults:
+            if self._master.last_output.drive_state == DriveState.OPERATION_ENABLED:
                 self.get_logger().info("active: drive in Operation enabled")
-                return super().on_activate(state)
-            if output is not None and output.inhibit_flags & INHIBIT_SAFETY_NOT_OK:
+            else:
                 self.get_logger().warning("active: no fresh OK safety status yet, the drive stays "
                                           "disabled (brake on) until one arrives")
-                return super().on_activate(state)
-            time.sleep(0.005)
+            return super().on_activate(state)
         self.get_logger().error("activate failed: " + ("; ".join(self._master.faults.texts())
                                                        or "drive did not reach Operation enabled"))
         self._request("disable")
@@ -342,28 +348,71 @@ class DriverNode(LifecycleNode):
             return response
 
     def destroy_node(self):
+        # The executor has stopped (the process is ending, its context shut down by the signal):
+        # nothing takes the participants' answers any more, so in lockstep the steps go on
+        # without them while the crank stops.
+        self._executor_stopped = True
+        self._inputs.leave_out(LOCKSTEP_INPUTS)
         self._stop_motion()                  # a process ending on SIGINT/SIGTERM stops the crank first
         self._release()
         super().destroy_node()
 
     def _stop_motion(self):
-        """Quick stop (if powered), then disabled; bounded by the quick-stop time."""
+        """Quick stop (if powered), then disabled; bounded by the quick-stop time on the bed's
+        clock (simulated time in lockstep, where the steps go on with the participants' answers
+        meanwhile: :meth:`_wait_for` takes them)."""
         if self._master is None or not (self._runner and self._runner.running):
             return
-        self._request("disable", hold_step=True)
-        try:
-            output = self._master.last_output
-            velocity = abs(output.crank_velocity) if output else 0.0
-            deadline = time.monotonic() + velocity / self.values["quick_stop_deceleration"] + 1.0
-            while time.monotonic() < deadline:
-                output = self._master.last_output
-                if output is not None and output.drive_state not in POWERED:
-                    self.get_logger().info(f"torque off: drive {output.drive_state.name}")
-                    return
-                time.sleep(0.005)
+        self._request("disable")
+        output = self._master.last_output
+        velocity = abs(output.crank_velocity) if output else 0.0
+
+        def stopped():
+            output = self._master.last_output if self._master is not None else None
+            return output is not None and output.drive_state not in POWERED
+
+        if self._wait_for(stopped, velocity / self.values["quick_stop_deceleration"] + 1.0):
+            self.get_logger().info(f"torque off: drive {self._master.last_output.drive_state.name}")
+        else:
             self.get_logger().error("the drive did not leave Operation enabled / Quick stop in time")
-        finally:
-            self._step_without_answers(False)
+
+    def _wait_for(self, done, seconds: float, wall_clock: bool = False) -> bool:
+        """Wait in the executor thread until ``done()``, at most ``seconds``; True if it came true.
+
+        Meanwhile the inputs are taken here (:meth:`_take_inputs`): the executor that would take
+        them is blocked in this request. The bound is on the bed's clock: in lockstep simulated
+        time (unless ``wall_clock``), also bounded in wall-clock time (the stall limit twice plus
+        the time at a real-time factor of 0.1, for a simulation that stalls); else wall time.
+        """
+        simulated = self._lockstep and not wall_clock
+        wall_deadline = time.monotonic() + seconds + (
+            2.0 * self.values["lockstep_stall_limit"] + 10.0 * seconds if simulated else 0.0)
+        runner = self._runner
+        sim_deadline = runner.sim_ns + round(seconds * 1e9) if simulated else None
+        while not done():
+            if time.monotonic() > wall_deadline or not (runner and runner.running):
+                return False
+            if sim_deadline is not None and runner.sim_ns > sim_deadline:
+                return False
+            self._take_inputs()
+            time.sleep(INPUT_POLL)
+        return True
+
+    def _take_inputs(self) -> None:
+        """Take every queued input message and handle it as the executor would (executor thread,
+        while a request blocks it; never once the process is ending)."""
+        if self._executor_stopped:
+            return
+        for subscription in self._input_subscriptions:
+            try:
+                with subscription.handle:
+                    while (taken := subscription.handle.take_message(subscription.msg_type, False)) is not None:
+                        subscription.callback(taken[0])
+            except Exception:            # the context shut down under the request: the process ends
+                if self.context.ok():
+                    raise
+                self._executor_stopped = True
+                return
 
     def _start_cycle(self, resume_ns: int | None = None):
         """Start the cyclic thread; in lockstep ``resume_ns`` continues simulated time there."""
@@ -456,6 +505,10 @@ class DriverNode(LifecycleNode):
     def _release(self):
         if self._runner is not None:
             self._runner.stop()
+            if isinstance(self._runner, LockstepRunner):
+                # What the record must hold: every board state published, one per step from t = 0.
+                self.get_logger().info(f"lockstep ended at simulated t = {self._runner.sim_ns * 1e-9:.3f} s: "
+                                       f"{self._cycle_count} board states published")
             self._runner = None
         if self._stack is not None:
             self._stack.close()
@@ -563,13 +616,12 @@ class DriverNode(LifecycleNode):
             self._gate.update_setpoint(msg.crank_angle, time.monotonic(), _seconds(msg.header.stamp))
 
     # -- services ------------------------------------------------------------------------------
-    def _request(self, kind: str, timeout: float = 1.0, hold_step: bool = False) -> tuple[bool, str]:
+    def _request(self, kind: str, timeout: float = 1.0) -> tuple[bool, str]:
         """Hand ``kind`` to the cyclic loop and wait for its answer (executor thread).
 
-        In lockstep the executor, while it waits here, cannot take the participants' answers: the
-        steps go on without them meanwhile (or the step would wait out the stall limit). The
-        request is queued first, so the first step run without answers already carries it.
-        ``hold_step`` leaves that on for the caller, who ends it with ``_step_without_answers(False)``.
+        The cyclic loop answers at its next cycle; in lockstep that is the next step, which waits
+        for the participants' answers (taken meanwhile by :meth:`_wait_for`: simulated time never
+        runs ahead of them), at most the stall limit.
         """
         if self._master is None or not (self._runner and self._runner.running):
             return False, "driver not configured (or its cycle stopped)"
@@ -577,26 +629,11 @@ class DriverNode(LifecycleNode):
             self._master.request(kind)
             return True, f"{kind}: applied at the first step of simulated time"
         future = self._master.request(kind)
-        self._step_without_answers(True)
-        try:
-            return future.result(timeout)
-        except TimeoutError:
-            return False, f"{kind}: no answer from the cyclic loop within {timeout} s"
-        finally:
-            if not hold_step:
-                self._step_without_answers(False)
-
-    def _step_without_answers(self, on: bool) -> None:
-        """Lockstep: while the executor serves a blocking request, the steps do not wait for the
-        participants' answers (it cannot take them); off again, those that were in step are."""
-        if not self._lockstep:
-            return
-        if on and self._answers_held is None:
-            self._answers_held = set(LOCKSTEP_INPUTS) - self._inputs.out_of_step
-            self._inputs.leave_out(self._answers_held)
-        elif not on and self._answers_held is not None:
-            self._inputs.rejoin(self._answers_held)
-            self._answers_held = None
+        if self._lockstep:
+            timeout += self.values["lockstep_stall_limit"]
+        if self._wait_for(future.done, timeout, wall_clock=True):
+            return future.result()
+        return False, f"{kind}: no answer from the cyclic loop within {timeout:g} s"
 
     def _on_init(self, request, response):
         response.success, response.message = self._init()
@@ -660,18 +697,15 @@ class DriverNode(LifecycleNode):
         timeout = 1.0 + (s.recover_window + s.fault_reaction_timeout + s.reset_check_time if s else 0.0)
         ok, message = self._request("recover", timeout)
         if ok:
-            deadline = time.monotonic() + 0.5
-            while time.monotonic() < deadline:
+            def left_fault():
                 output = self._master.last_output
-                if self._master.faults:
-                    ok, message = False, "recover failed: " + "; ".join(self._master.faults.texts())
-                    break
-                if output is not None and output.drive_state not in (DriveState.FAULT,
-                                                                     DriveState.FAULT_REACTION_ACTIVE):
-                    break
-                time.sleep(0.005)
-            else:
+                return bool(self._master.faults) or output is not None and output.drive_state not in (
+                    DriveState.FAULT, DriveState.FAULT_REACTION_ACTIVE)
+
+            if not self._wait_for(left_fault, 0.5):
                 ok, message = False, "recover: the drive stays in Fault after the fault reset"
+            elif self._master.faults:
+                ok, message = False, "recover failed: " + "; ".join(self._master.faults.texts())
         response.success, response.message = ok, message
         return response
 

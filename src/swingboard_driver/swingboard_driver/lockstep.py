@@ -49,16 +49,6 @@ class StepInputs:
             self._out.update(topics)
             self._condition.notify_all()
 
-    def rejoin(self, topics) -> None:
-        """Topics the lockstep waits for again from the next step on (left out only for a while)."""
-        with self._condition:
-            self._out.difference_update(topics)
-
-    @property
-    def out_of_step(self) -> set[str]:
-        with self._condition:
-            return set(self._out)
-
     def missing(self, step_ns: int) -> list[str]:
         with self._condition:
             return self._missing(step_ns)
