@@ -21,6 +21,12 @@ START_ORDER = [names.RECORDER, names.SAFETY_MONITOR, names.DRIVER, names.CONTROL
                names.TRAJECTORY_GENERATOR, names.LINKAGE_STATE_PUBLISHER]
 STOP_ORDER = [names.FOXGLOVE_BRIDGE, names.LINKAGE_STATE_PUBLISHER, names.TRAJECTORY_GENERATOR,
               names.CONTROLLER, names.DRIVER, names.SAFETY_MONITOR, names.RECORDER]
+# The simulated bed (lockstep): the driver, the clock, ends first (after its deactivate). Simulated
+# time then stands still for every node: no step goes on without a participant that is ending
+# (after its wall-clock stall limit), so no watchdog trips in the shutdown and the record ends
+# with a step every participant answered.
+SIM_STOP_ORDER = [names.FOXGLOVE_BRIDGE, names.LINKAGE_STATE_PUBLISHER, names.DRIVER, names.TRAJECTORY_GENERATOR,
+                  names.CONTROLLER, names.SAFETY_MONITOR, names.RECORDER]
 OPTIONAL_NODES = [names.FOXGLOVE_BRIDGE]   # --live-view
 PACKAGES = {names.RECORDER: "swingboard_recorder", names.SAFETY_MONITOR: "swingboard_controller",
             names.DRIVER: "swingboard_driver", names.CONTROLLER: "swingboard_controller",

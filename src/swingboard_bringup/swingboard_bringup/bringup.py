@@ -4,8 +4,9 @@ Starts every node as its own process with its params YAML from ``config/`` (reco
 nothing is missed; then safety monitor, driver, controller, trajectory generator), waits until
 each is ready, configures and activates the driver, waits for the safety monitor's OK, runs the
 therapy session for the requested cycles with a live progress line, then shuts down in order:
-session stop (return to rest), driver deactivate (controlled stop, disable), nodes ended by PID,
-recorder last so its bag closes with everything in it. Ctrl-C at any point does the same ordered
+session stop (return to rest), driver deactivate (controlled stop, disable), nodes ended by PID
+(on the simulated bed the driver first: it is the clock, so simulated time stands still while the
+others end), recorder last so its bag closes with everything in it. Ctrl-C at any point does the same ordered
 shutdown. Finally the session report is written beside the bag and its summary printed.
 
 On the simulated backends (``plant``, ``sim_can``) every node runs with ``use_sim_time:=true`` on the
@@ -44,7 +45,7 @@ from .processes import ProcessSet
 from .ros_client import RosClient, ServiceError
 
 from . import bed
-from .bed import OPTIONAL_NODES, START_ORDER, STOP_ORDER  # noqa: F401 (the bring-up's names)
+from .bed import OPTIONAL_NODES, SIM_STOP_ORDER, START_ORDER, STOP_ORDER  # noqa: F401 (the bring-up's names)
 
 
 class BringupError(RuntimeError):
@@ -358,7 +359,7 @@ class Session:
                 self._wait_idle(30.0)
             if self._driver_state() == State.PRIMARY_STATE_ACTIVE:
                 self._try(lambda: self.driver_transition(Transition.TRANSITION_DEACTIVATE, "deactivate"))
-        return self.processes.stop_all(STOP_ORDER)
+        return self.processes.stop_all(SIM_STOP_ORDER if self.simulated else STOP_ORDER)
 
     def close(self) -> dict:
         """Ordered shutdown, then release the ROS client; returns the nodes' exit codes."""
