@@ -1,5 +1,9 @@
 """Fixtures of the driver tests: the real master over a python-can virtual bus to the emulated
-drive (swingboard_dynamics.Plant), cycled by the real cyclic thread."""
+drive (swingboard_dynamics.Plant), cycled by the real cyclic thread (``sim_bed``), or a configured
+stack of master and emulated drive built from two drive descriptions (``sim_stack``).
+
+Test modules do not import this file (the repo root has a conftest.py too): what they share is
+reached through the fixtures, e.g. ``bed.wait_for``."""
 from __future__ import annotations
 
 import pathlib
@@ -9,10 +13,11 @@ from dataclasses import replace
 import pytest
 
 from swingboard_driver.backends import BackendOptions, dynamics_plant_factory, open_stack
-from swingboard_driver.can_link import LinkSettings
+from swingboard_driver.can_link import LinkError, LinkSettings
 from swingboard_driver.cia402 import DriveState
 from swingboard_driver.cyclic import CyclicRunner
 from swingboard_driver.master import CycleInput, DriveMaster, Supervision
+from swingboard_driver.pdo import NMT_OPERATIONAL
 from swingboard_driver.units import DriveScaling
 
 REPO = pathlib.Path(__file__).resolve().parents[3]
@@ -68,6 +73,11 @@ class SimBed:
         output = self.master.cycle(now, self.inputs)
         self.outputs.append(output)
 
+    @staticmethod
+    def wait_for(predicate, timeout=2.0, step=0.002):
+        """:func:`wait_for`, for the test modules (which do not import this file)."""
+        return wait_for(predicate, timeout, step)
+
     @property
     def emulator(self):
         return self.stack.emulator
@@ -119,3 +129,35 @@ def sim_bed():
     yield make
     for bed in beds:
         bed.close()
+
+
+def configure_stack(master, drive):
+    """The master configured from the description ``master`` against an emulated drive built from
+    ``drive``, over sim_can. Returns (link error text or None, stack) and checks a failed drive
+    stayed pre-operational and disabled."""
+    options = BackendOptions(backend="sim_can", eds_path=master.eds_path, description=master,
+                             emulated_description=drive)
+    settings = LinkSettings(drive_node_id=master.node_id, **TEST_LINK)
+    stack = open_stack(options, settings, master.scaling(), dynamics_plant_factory("", -1.0, 0.0))
+    try:
+        stack.link.configure()
+    except LinkError as error:
+        assert stack.emulator.nmt_state != NMT_OPERATIONAL            # never started ...
+        assert stack.emulator.model.state == DriveState.SWITCH_ON_DISABLED   # ... never enabled
+        return str(error), stack
+    return None, stack
+
+
+@pytest.fixture
+def sim_stack():
+    """``sim_stack(master_description, drive_description)`` -> :func:`configure_stack`'s
+    (error, stack); every stack is closed at teardown."""
+    opened = []
+
+    def run(master, drive):
+        error, stack = configure_stack(master, drive)
+        opened.append(stack)
+        return error, stack
+    yield run
+    for stack in opened:
+        stack.close()

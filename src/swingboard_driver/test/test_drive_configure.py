@@ -4,29 +4,12 @@ stays pre-operational and disabled). Real CiA 402 protocol on a python-can virtu
 import copy
 import dataclasses
 import pathlib
-import time
 
 import pytest
 import yaml
 
-from swingboard_driver.backends import BackendOptions, dynamics_plant_factory, open_stack
-from swingboard_driver.can_link import LinkError, LinkSettings
 from swingboard_driver.cia402 import DriveState
 from swingboard_driver.master import INHIBIT_SAFETY_NOT_OK
-from swingboard_driver.pdo import NMT_OPERATIONAL
-
-# As conftest's (test modules do not import conftest: the repo root has one too).
-TEST_LINK = dict(rpdo_deadline=0.5, heartbeat_timeout_factor=10.0)
-
-
-def wait_for(predicate, timeout=2.0, step=0.002):
-    """Poll ``predicate`` until true or ``timeout`` s (a liveness bound, not a timing assertion)."""
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        time.sleep(step)
-    return bool(predicate())
 
 DRIVES = pathlib.Path(__file__).resolve().parents[3] / "config" / "drives"
 SHIPPED = sorted(DRIVES.glob("*.yaml"))
@@ -38,12 +21,12 @@ def test_master_runs_the_emulated_drive_configured_from_each_description(sim_bed
     description = load_description(str(path))
     bed = sim_bed(description=description, initial_crank_angle=0.3)
     bed.enable()
-    assert wait_for(lambda: bed.output.has_feedback and abs(bed.output.crank_angle - bed.drive.crank_angle) < 2e-3)
+    assert bed.wait_for(lambda: bed.output.has_feedback and abs(bed.output.crank_angle - bed.drive.crank_angle) < 2e-3)
     # Units, polarity and zero: the master reads the crank's own angle, whatever the drive's units.
     assert bed.output.crank_angle == pytest.approx(0.3, abs=0.02)
     bed.command(bed.hold_torque() + 2.0)                     # counter-clockwise push
-    assert wait_for(lambda: bed.drive.crank_velocity > 0.05, timeout=3.0), bed.describe()
-    assert wait_for(lambda: abs(bed.output.crank_velocity - bed.drive.crank_velocity) < 0.05)
+    assert bed.wait_for(lambda: bed.drive.crank_velocity > 0.05, timeout=3.0), bed.describe()
+    assert bed.wait_for(lambda: abs(bed.output.crank_velocity - bed.drive.crank_velocity) < 0.05)
     assert bed.output.crank_velocity > 0.0                   # the sign of the crank, not of the motor
     assert bed.drive.applied_torque > 0.0                    # torque sign through a reversed motor
     bed.command(bed.hold_torque())
@@ -78,71 +61,41 @@ def emulate(**emulation):
     return edit
 
 
-def configure(master, drive):
-    """The master configured from ``master`` against an emulated drive built from ``drive``.
-    Returns (link error text or None, stack) and checks a failed drive stayed pre-operational
-    and disabled."""
-    options = BackendOptions(backend="sim_can", eds_path=master.eds_path, description=master,
-                             emulated_description=drive)
-    settings = LinkSettings(drive_node_id=master.node_id, **TEST_LINK)
-    stack = open_stack(options, settings, master.scaling(), dynamics_plant_factory("", -1.0, 0.0))
-    try:
-        stack.link.configure()
-    except LinkError as error:
-        assert stack.emulator.nmt_state != NMT_OPERATIONAL            # never started ...
-        assert stack.emulator.model.state == DriveState.SWITCH_ON_DISABLED   # ... never enabled
-        return str(error), stack
-    return None, stack
-
-
-@pytest.fixture
-def stacks():
-    opened = []
-
-    def run(master, drive):
-        error, stack = configure(master, drive)
-        opened.append(stack)
-        return error, stack
-    yield run
-    for stack in opened:
-        stack.close()
-
-
-def test_a_drive_lacking_a_required_object_fails_the_configure_naming_it(stacks):
-    error, _ = stacks(described(DEFAULT), described(DEFAULT, emulate(lacks=[0x6085])))
+def test_a_drive_lacking_a_required_object_fails_the_configure_naming_it(sim_stack):
+    error, _ = sim_stack(described(DEFAULT), described(DEFAULT, emulate(lacks=[0x6085])))
     assert error and "lacks 0x6085" in error and "disabled" in error, error
 
 
-def test_a_drive_lacking_an_optional_object_is_configured_with_a_warning(stacks):
-    error, stack = stacks(described(DEFAULT), described(DEFAULT, emulate(lacks=[0x605E])))
+def test_a_drive_lacking_an_optional_object_is_configured_with_a_warning(sim_stack):
+    error, stack = sim_stack(described(DEFAULT), described(DEFAULT, emulate(lacks=[0x605E])))
     assert error is None, error
     assert any("0x605E" in text for text in stack.link.configure_warnings), stack.link.configure_warnings
 
 
-def test_a_refused_write_fails_the_configure_naming_the_object(stacks):
+def test_a_refused_write_fails_the_configure_naming_the_object(sim_stack):
     def quick_stop_option_7(drive):
         next(w for w in drive["sdo"] if w["index"] == 0x605A)["value"] = 7
-    error, _ = stacks(described(DEFAULT, quick_stop_option_7), described(DEFAULT))
+    error, _ = sim_stack(described(DEFAULT, quick_stop_option_7), described(DEFAULT))
     assert error and "refused 0x605A" in error and "0x06090030" in error, error
 
 
-def test_a_mode_the_drive_does_not_support_fails_the_configure_naming_0x6502(stacks):
-    error, _ = stacks(described(DEFAULT), described(DEFAULT, emulate(objects={"0x6502": 0x80})))   # CSP only
+def test_a_mode_the_drive_does_not_support_fails_the_configure_naming_0x6502(sim_stack):
+    error, _ = sim_stack(described(DEFAULT), described(DEFAULT, emulate(objects={"0x6502": 0x80})))   # CSP only
     assert error and "0x6502" in error and "cyclic synchronous torque" in error, error
 
 
-def test_other_units_fail_the_configure_naming_the_object(stacks):
-    error, _ = stacks(described(DEFAULT), described(DEFAULT, emulate(objects={"0x608F:1": 4096})))
+def test_other_units_fail_the_configure_naming_the_object(sim_stack):
+    error, _ = sim_stack(described(DEFAULT), described(DEFAULT, emulate(objects={"0x608F:1": 4096})))
     assert error and "0x608F" in error and "4096" in error, error
-    error, _ = stacks(described(VENDOR), described(VENDOR, emulate(objects={"0x60A9": 0x00B44700})))   # rpm, not 0.001 rpm
+    error, _ = sim_stack(described(VENDOR), described(VENDOR, emulate(objects={"0x60A9": 0x00B44700})))   # rpm, not 0.001 rpm
     assert error and "0x60A9 (SI unit velocity) reports 0x00B44700" in error, error
-    error, _ = stacks(described(VENDOR), described(VENDOR, emulate(objects={"0x6076": 1270})))
+    error, _ = sim_stack(described(VENDOR), described(VENDOR, emulate(objects={"0x6076": 1270})))
     assert error and "0x6076" in error, error
 
 
-def test_the_emulated_drive_refuses_an_unsupported_mode_with_an_sdo_abort(stacks):
+def test_the_emulated_drive_refuses_an_unsupported_mode_with_an_sdo_abort(sim_stack):
     from canopen.sdo.exceptions import SdoAbortedError
-    error, stack = stacks(described(DEFAULT), described(DEFAULT))
+    error, stack = sim_stack(described(DEFAULT), described(DEFAULT))
     assert error is None, error
     with pytest.raises(SdoAbortedError) as abort:
         stack.link.node.sdo[0x6060].raw = 1                    # profile position: not in 0x6502
@@ -161,7 +114,7 @@ def test_nmt_stop_while_enabled_reacts_per_0x6007(sim_bed):
     bed = sim_bed()
     bed.enable()
     bed.stack.link.node.nmt.send_command(0x02)                  # NMT stop
-    assert wait_for(lambda: bed.drive.state in (DriveState.FAULT_REACTION_ACTIVE, DriveState.FAULT)), bed.describe()
+    assert bed.wait_for(lambda: bed.drive.state in (DriveState.FAULT_REACTION_ACTIVE, DriveState.FAULT)), bed.describe()
     assert bed.drive.error_code == 0x8100 and bed.drive.brake_engaged
 
 
@@ -170,7 +123,7 @@ def test_nmt_stop_with_0x6007_disable_voltage(sim_bed):
     write(bed, 0x6007, 2)
     bed.enable()
     bed.stack.link.node.nmt.send_command(0x80)                  # NMT pre-operational
-    assert wait_for(lambda: bed.drive.state == DriveState.SWITCH_ON_DISABLED), bed.describe()
+    assert bed.wait_for(lambda: bed.drive.state == DriveState.SWITCH_ON_DISABLED), bed.describe()
 
 
 def test_fault_reaction_option_ramps_in_fault_reaction_active_and_recover_waits(sim_bed):
@@ -181,10 +134,10 @@ def test_fault_reaction_option_ramps_in_fault_reaction_active_and_recover_waits(
     write(bed, 0x6085, round(bed.scaling.crank_acceleration_to_increments(0.5)))   # a slow ramp: 0.5 rad/s^2
     bed.enable()
     bed.command(bed.hold_torque() + 4.0)
-    assert wait_for(lambda: bed.drive.crank_velocity > 0.3, timeout=3.0), bed.describe()
+    assert bed.wait_for(lambda: bed.drive.crank_velocity > 0.3, timeout=3.0), bed.describe()
     bed.emulator.inject_emcy(0x2310)
-    assert wait_for(lambda: bed.drive.state == DriveState.FAULT_REACTION_ACTIVE)
-    assert wait_for(lambda: bed.output.drive_state == DriveState.FAULT_REACTION_ACTIVE)
+    assert bed.wait_for(lambda: bed.drive.state == DriveState.FAULT_REACTION_ACTIVE)
+    assert bed.wait_for(lambda: bed.output.drive_state == DriveState.FAULT_REACTION_ACTIVE)
     assert not bed.drive.brake_engaged                          # the ramp brakes with the power stage
     ok, message = bed.recover()
     assert ok, message + " " + bed.describe()
@@ -200,10 +153,10 @@ def test_quick_stop_option_6_holds_in_quick_stop_active_until_the_master_disable
     write(bed, 0x605A, 6)
     bed.enable()
     bed.command(bed.hold_torque() + 3.0)
-    assert wait_for(lambda: bed.drive.crank_velocity > 0.3, timeout=3.0), bed.describe()
+    assert bed.wait_for(lambda: bed.drive.crank_velocity > 0.3, timeout=3.0), bed.describe()
     bed.master.request("halt")
-    assert wait_for(lambda: bed.drive.state == DriveState.QUICK_STOP_ACTIVE)
-    assert wait_for(lambda: bed.drive.state == DriveState.SWITCH_ON_DISABLED, timeout=3.0), bed.describe()
+    assert bed.wait_for(lambda: bed.drive.state == DriveState.QUICK_STOP_ACTIVE)
+    assert bed.wait_for(lambda: bed.drive.state == DriveState.SWITCH_ON_DISABLED, timeout=3.0), bed.describe()
     assert bed.drive.brake_engaged and abs(bed.drive.crank_velocity) < 0.05
     # The stop ran its ramp in Quick stop active and ended on the drive's bit 10, not on a timeout.
     assert any(o.drive_state == DriveState.QUICK_STOP_ACTIVE and o.statusword & 0x400 for o in bed.outputs)
@@ -215,19 +168,19 @@ def test_a_stale_command_halts_with_the_power_stage_on(sim_bed):
     bed = sim_bed()
     bed.enable()
     bed.inputs = dataclasses.replace(bed.inputs, torque_allowed=False, inhibit_flags=INHIBIT_COMMAND_STALE)
-    assert wait_for(lambda: bed.output.statusword & 0x400 and bed.drive.halted, timeout=3.0), bed.describe()
+    assert bed.wait_for(lambda: bed.output.statusword & 0x400 and bed.drive.halted, timeout=3.0), bed.describe()
     assert bed.drive.state == DriveState.OPERATION_ENABLED and not bed.drive.brake_engaged
     assert abs(bed.drive.crank_velocity) < 0.02
     bed.inputs = dataclasses.replace(bed.inputs, torque_allowed=True, inhibit_flags=0)
-    assert wait_for(lambda: not bed.drive.halted and bed.output.commanded_torque != 0.0)
+    assert bed.wait_for(lambda: not bed.drive.halted and bed.output.commanded_torque != 0.0)
 
 
 def test_a_warning_emcy_over_the_bus_is_reported_not_latched(sim_bed):
     bed = sim_bed()
     bed.enable()
     bed.emulator.inject_warning(0x4310)
-    assert wait_for(lambda: bed.output.statusword & 0x80 and bed.output.last_emcy_code == 0x4310)
-    assert wait_for(lambda: any("0x4310" in text for _, text in bed.master.warnings))
+    assert bed.wait_for(lambda: bed.output.statusword & 0x80 and bed.output.last_emcy_code == 0x4310)
+    assert bed.wait_for(lambda: any("0x4310" in text for _, text in bed.master.warnings))
     assert not bed.master.faults and bed.drive.state == DriveState.OPERATION_ENABLED
 
 
@@ -236,7 +189,7 @@ def test_statusword_bit_11_when_0x6072_limits_the_torque(sim_bed):
     write(bed, 0x6072, abs(bed.scaling.torque_per_mille(abs(bed.hold_torque()) + 3.0)))
     bed.enable()
     bed.command(bed.hold_torque() + 10.0)
-    assert wait_for(lambda: bed.output.statusword & 0x800), bed.describe()
+    assert bed.wait_for(lambda: bed.output.statusword & 0x800), bed.describe()
 
 
 def test_disable_operation_option_1_ramps_before_the_power_stage_goes_off(sim_bed):
@@ -245,12 +198,12 @@ def test_disable_operation_option_1_ramps_before_the_power_stage_goes_off(sim_be
     write(bed, 0x605C, 1)
     bed.enable()
     bed.command(bed.hold_torque() + 3.0)
-    assert wait_for(lambda: bed.drive.crank_velocity > 0.3, timeout=3.0), bed.describe()
+    assert bed.wait_for(lambda: bed.drive.crank_velocity > 0.3, timeout=3.0), bed.describe()
     bed.inputs = dataclasses.replace(bed.inputs, torque_allowed=False, inhibit_flags=INHIBIT_SAFETY_NOT_OK,
                                      stop_category=0)          # target Switched on: controlword 0x07
-    assert wait_for(lambda: bed.drive._ramp is not None and bed.drive._ramp["purpose"] == "disable")
+    assert bed.wait_for(lambda: bed.drive._ramp is not None and bed.drive._ramp["purpose"] == "disable")
     assert not bed.drive.brake_engaged                         # the ramp brakes with the power stage
-    assert wait_for(lambda: bed.drive.state == DriveState.SWITCHED_ON, timeout=3.0), bed.describe()
+    assert bed.wait_for(lambda: bed.drive.state == DriveState.SWITCHED_ON, timeout=3.0), bed.describe()
 
 
 def test_bus_error_frames_are_reported_and_bus_off_latches(sim_bed):
@@ -261,11 +214,11 @@ def test_bus_error_frames_are_reported_and_bus_off_latches(sim_bed):
     passive = can.Message(is_error_frame=True, arbitration_id=0x04, data=bytes([0, 0x20, 0, 0, 0, 0, 0, 0]),
                           is_extended_id=False)
     bed.emulator.bus.send(passive)                             # the frame a SocketCAN controller reports
-    assert wait_for(lambda: bed.master.bus_state == "error_passive"), bed.master.warnings
+    assert bed.wait_for(lambda: bed.master.bus_state == "error_passive"), bed.master.warnings
     assert not bed.master.faults
     bed.emulator.bus.send(can.Message(is_error_frame=True, arbitration_id=0x40, data=bytes(8), is_extended_id=False))
-    assert wait_for(lambda: bed.master.faults.active.get(Fault.BUS_ERROR))
-    assert wait_for(lambda: bed.output.commanded_torque == 0.0)
+    assert bed.wait_for(lambda: bed.master.faults.active.get(Fault.BUS_ERROR))
+    assert bed.wait_for(lambda: bed.output.commanded_torque == 0.0)
 
 
 def homing(method, offset=0):
@@ -279,20 +232,20 @@ def test_homing_on_the_current_position_sets_the_crank_zero(sim_bed):
     """Crank zero by CiA 402 homing at configure (0x6098 = 37): the crank rests at its zero mark and
     the encoder reads 555555 there; after configure the master reads angle 0, then the motion."""
     bed = sim_bed(description=described(DEFAULT, homing(37)))
-    assert wait_for(lambda: bed.output is not None and bed.output.has_feedback)
+    assert bed.wait_for(lambda: bed.output is not None and bed.output.has_feedback)
     assert bed.output.crank_angle == pytest.approx(0.0, abs=1e-4)          # 555555 increments = 2.66 rad unhomed
     assert bed.drive.state == DriveState.SWITCH_ON_DISABLED and bed.drive.mode_display == 10
     bed.enable()
-    assert wait_for(lambda: abs(bed.output.crank_angle - bed.drive.crank_angle) < 2e-3)
+    assert bed.wait_for(lambda: abs(bed.output.crank_angle - bed.drive.crank_angle) < 2e-3)
 
 
-def test_a_homing_method_that_would_move_the_crank_is_refused_naming_0x6098(stacks):
-    error, _ = stacks(described(DEFAULT, homing(1)), described(DEFAULT, homing(1)))
+def test_a_homing_method_that_would_move_the_crank_is_refused_naming_0x6098(sim_stack):
+    error, _ = sim_stack(described(DEFAULT, homing(1)), described(DEFAULT, homing(1)))
     assert error and "0x6098" in error, error
 
 
-def test_an_interpolation_period_other_than_the_sync_period_is_refused_naming_0x60C2(stacks):
+def test_an_interpolation_period_other_than_the_sync_period_is_refused_naming_0x60C2(sim_stack):
     def period(drive):
         drive["interpolation_period"] = 0.002
-    error, _ = stacks(described(DEFAULT, period), described(DEFAULT))
+    error, _ = sim_stack(described(DEFAULT, period), described(DEFAULT))
     assert error and "0x60C2" in error, error

@@ -16,30 +16,20 @@ BOUND = 3.0      # s, generous liveness bound (the deadlines in conftest's TEST_
 STALE_LIMITS = dict(stale_fault_cycles=20)
 
 
-def wait_for(predicate, timeout=2.0, step=0.002):
-    """Poll ``predicate`` until true or ``timeout`` s (a liveness bound, not a timing assertion)."""
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        time.sleep(step)
-    return bool(predicate())
-
-
 def assert_torque_off(bed, fault):
-    assert wait_for(lambda: bed.master.faults.flags & fault, BOUND), f"{fault!r} not latched: {bed.master.faults.texts()}"
-    assert wait_for(lambda: bed.output.commanded_torque == 0.0 and bed.drive.applied_torque == 0.0, BOUND), bed.describe()
+    assert bed.wait_for(lambda: bed.master.faults.flags & fault, BOUND), f"{fault!r} not latched: {bed.master.faults.texts()}"
+    assert bed.wait_for(lambda: bed.output.commanded_torque == 0.0 and bed.drive.applied_torque == 0.0, BOUND), bed.describe()
     assert bed.output.fault_flags & fault
     assert bed.master.faults.active[fault].text            # reported with its text
-    assert wait_for(lambda: bed.drive.state not in (DriveState.OPERATION_ENABLED, DriveState.QUICK_STOP_ACTIVE), 3.0)
+    assert bed.wait_for(lambda: bed.drive.state not in (DriveState.OPERATION_ENABLED, DriveState.QUICK_STOP_ACTIVE), 3.0)
     assert bed.drive.brake_engaged
 
 
 def assert_recovers(bed):
     """Recover succeeds once the cause is gone (the cycle needs a few periods to see that)."""
     result = []
-    assert wait_for(lambda: result.append(bed.recover()) or result[-1][0], BOUND, step=0.02), result[-1]
-    assert wait_for(lambda: bed.drive.state == DriveState.SWITCH_ON_DISABLED and not bed.master.faults), bed.describe()
+    assert bed.wait_for(lambda: result.append(bed.recover()) or result[-1][0], BOUND, step=0.02), result[-1]
+    assert bed.wait_for(lambda: bed.drive.state == DriveState.SWITCH_ON_DISABLED and not bed.master.faults), bed.describe()
     assert bed.output.fault_flags == 0
     # Recover never re-enables by itself: enabling again is explicit.
     time.sleep(0.05)
@@ -67,7 +57,7 @@ def test_drive_loses_master_heartbeat(sim_bed):
     bed.stack.link.heartbeat_enabled = False
     assert_torque_off(bed, Fault.MASTER_HEARTBEAT_LOST)
     # The drive passes through Fault reaction active on its own clock: wait for Fault.
-    assert wait_for(lambda: bed.drive.state == DriveState.FAULT, BOUND), bed.describe()
+    assert bed.wait_for(lambda: bed.drive.state == DriveState.FAULT, BOUND), bed.describe()
     assert bed.drive.error_code == 0x8130
     assert bed.output.last_emcy_code == 0x8130 and bed.output.fault_flags & Fault.EMCY
     assert not bed.recover()[0]
@@ -80,7 +70,7 @@ def test_master_process_death_stops_the_drive(sim_bed):
     bed = sim_bed()
     bed.enable()
     bed.runner.stop()
-    assert wait_for(lambda: bed.drive.state == DriveState.FAULT, BOUND)
+    assert bed.wait_for(lambda: bed.drive.state == DriveState.FAULT, BOUND)
     assert bed.drive.applied_torque == 0.0 and bed.drive.brake_engaged
     assert bed.drive.error_code in (0x8130, 0x8250, 0x8700)
 
@@ -100,7 +90,7 @@ def test_sync_loss(sim_bed):
     bed.enable()
     bed.emulator.drop_rx.add(pdo.SYNC_COB_ID)
     assert_torque_off(bed, Fault.STALE_FEEDBACK)            # no SYNC -> no TPDOs at once
-    assert wait_for(lambda: bed.master.faults.flags & Fault.SYNC_LOST, BOUND)   # then the drive's EMCY 0x8700
+    assert bed.wait_for(lambda: bed.master.faults.flags & Fault.SYNC_LOST, BOUND)   # then the drive's EMCY 0x8700
     bed.emulator.drop_rx.clear()
     assert_recovers(bed)
 
@@ -121,8 +111,8 @@ def test_persistent_drive_fault_refuses_reset(sim_bed):
     bed.emulator.inject_emcy(0x2310, persistent=True)
     assert_torque_off(bed, Fault.EMCY)
     bed.recover()                                           # master causes gone, the drive's is not
-    assert wait_for(lambda: bed.master.faults.flags & Fault.DRIVE_FAULT, BOUND)
-    assert wait_for(lambda: bed.drive.state == DriveState.FAULT, BOUND), bed.describe()
+    assert bed.wait_for(lambda: bed.master.faults.flags & Fault.DRIVE_FAULT, BOUND)
+    assert bed.wait_for(lambda: bed.drive.state == DriveState.FAULT, BOUND), bed.describe()
     bed.emulator.clear_fault_cause()
     assert_recovers(bed)
 
@@ -172,11 +162,11 @@ def test_over_speed_quick_stops(sim_bed):
     bed = sim_bed(limits=dict(over_speed=0.5))
     bed.enable()
     bed.command(bed.hold_torque() + 3.0)
-    assert wait_for(lambda: bed.drive.state == DriveState.QUICK_STOP_ACTIVE or bed.master.faults, BOUND)
+    assert bed.wait_for(lambda: bed.drive.state == DriveState.QUICK_STOP_ACTIVE or bed.master.faults, BOUND)
     assert bed.master.faults.flags == Fault.OVER_SPEED
     assert bed.output.commanded_torque == 0.0
     # The drive ramps the crank to standstill (0x6085), then switches off with the brake on.
-    assert wait_for(lambda: bed.drive.state == DriveState.SWITCH_ON_DISABLED, 3.0)
+    assert bed.wait_for(lambda: bed.drive.state == DriveState.SWITCH_ON_DISABLED, 3.0)
     assert bed.drive.crank_velocity == 0.0 and bed.drive.brake_engaged
     bed.command(bed.hold_torque())
     assert_recovers(bed)
@@ -208,7 +198,7 @@ def test_enable_timeout(sim_bed):
     ok, _ = bed.master.request("enable").result(1.0)
     assert ok
     bed.command(5.0)
-    assert wait_for(lambda: bed.master.faults.flags & Fault.ENABLE_TIMEOUT, BOUND)
+    assert bed.wait_for(lambda: bed.master.faults.flags & Fault.ENABLE_TIMEOUT, BOUND)
     assert bed.output.commanded_torque == 0.0 and bed.drive.applied_torque == 0.0
     assert "SWITCHED_ON" in bed.master.faults.active[Fault.ENABLE_TIMEOUT].text
     ok, message = bed.master.request("enable").result(1.0)
@@ -227,36 +217,36 @@ def test_drive_reset_while_operational_is_a_fault(sim_bed):
 def test_safety_stop_category_0_disables_at_once(sim_bed):
     bed = sim_bed()
     bed.enable(torque=bed.hold_torque() + 1.0)
-    assert wait_for(lambda: abs(bed.drive.crank_velocity) > 0.1)
+    assert bed.wait_for(lambda: abs(bed.drive.crank_velocity) > 0.1)
     bed.inputs = replace(bed.inputs, torque_allowed=False, inhibit_flags=2, stop_category=0)
-    assert wait_for(lambda: bed.drive.state == DriveState.SWITCHED_ON and bed.drive.applied_torque == 0.0, BOUND)
+    assert bed.wait_for(lambda: bed.drive.state == DriveState.SWITCHED_ON and bed.drive.applied_torque == 0.0, BOUND)
     assert bed.drive.brake_engaged and not bed.master.faults     # a safety stop is not a driver fault
     assert DriveState.QUICK_STOP_ACTIVE not in [o.drive_state for o in bed.outputs[-3000:]]
-    assert wait_for(lambda: bed.drive.crank_velocity == 0.0)    # the brake stops and holds the crank
+    assert bed.wait_for(lambda: bed.drive.crank_velocity == 0.0)    # the brake stops and holds the crank
     bed.inputs = replace(bed.inputs, torque_allowed=True, inhibit_flags=0, stop_category=None)
     bed.command(bed.hold_torque())
-    assert wait_for(lambda: bed.drive.state == DriveState.OPERATION_ENABLED, BOUND)
+    assert bed.wait_for(lambda: bed.drive.state == DriveState.OPERATION_ENABLED, BOUND)
 
 
 def test_safety_stop_category_1_quick_stops(sim_bed):
     bed = sim_bed()
     bed.enable(torque=bed.hold_torque() + 1.0)
-    assert wait_for(lambda: abs(bed.drive.crank_velocity) > 0.3)
+    assert bed.wait_for(lambda: abs(bed.drive.crank_velocity) > 0.3)
     bed.inputs = replace(bed.inputs, torque_allowed=False, inhibit_flags=2, stop_category=1)
-    assert wait_for(lambda: bed.drive.state == DriveState.QUICK_STOP_ACTIVE, BOUND)
+    assert bed.wait_for(lambda: bed.drive.state == DriveState.QUICK_STOP_ACTIVE, BOUND)
     assert bed.output.commanded_torque == 0.0
     # Ramp to standstill, then switch-on disabled; while the STOP lasts the brake holds.
-    assert wait_for(lambda: bed.drive.state == DriveState.SWITCHED_ON, 3.0)
+    assert bed.wait_for(lambda: bed.drive.state == DriveState.SWITCHED_ON, 3.0)
     assert bed.drive.crank_velocity == 0.0 and bed.drive.brake_engaged and not bed.master.faults
 
 
 def test_halt_is_a_quick_stop_then_disabled(sim_bed):
     bed = sim_bed()
     bed.enable(torque=bed.hold_torque() + 1.0)
-    assert wait_for(lambda: abs(bed.drive.crank_velocity) > 0.3), bed.drive.crank_velocity
+    assert bed.wait_for(lambda: abs(bed.drive.crank_velocity) > 0.3), bed.drive.crank_velocity
     ok, _ = bed.master.request("halt").result(1.0)
     assert ok
-    assert wait_for(lambda: bed.drive.state == DriveState.SWITCH_ON_DISABLED, 3.0)
+    assert bed.wait_for(lambda: bed.drive.state == DriveState.SWITCH_ON_DISABLED, 3.0)
     assert bed.drive.crank_velocity == 0.0 and not bed.master.faults
     states = [o.drive_state for o in bed.outputs[-3000:]]
     assert DriveState.QUICK_STOP_ACTIVE in states
@@ -278,7 +268,7 @@ def test_never_enabled_before_the_mode_is_cst_and_never_halted(sim_bed):
     bed.drive.config.mode_of_operation = 9                  # the drive still reports CSV
     bed.master.request("enable").result(1.0)
     bed.command(5.0)
-    assert wait_for(lambda: bed.master.faults.flags & Fault.ENABLE_TIMEOUT, BOUND)
+    assert bed.wait_for(lambda: bed.master.faults.flags & Fault.ENABLE_TIMEOUT, BOUND)
     words = [o.controlword for o in bed.outputs]
     assert 0x0F not in words and not any(word & 0x100 for word in words)
     assert bed.drive.applied_torque == 0.0
