@@ -379,6 +379,59 @@ def fault_runaway(bed: Bed, out: Outcome) -> None:
     out.envelope_deg = ENVELOPE_DEG
 
 
+DRIFT_RATE = 0.15        # rad/s at the crank: how fast the drifting stand-in's target leaves the setpoint
+
+
+def fault_drifting_target(bed: Bed, out: Outcome) -> None:
+    """The controller replaced by a stand-in whose CSP target leaves the generator's setpoint
+    slowly (``DRIFT_RATE`` at the crank), with the model's torque feed-forward of that target: a
+    smooth motion the drive follows exactly (no drive following error, no acceleration or
+    interaction torque to speak of). Only the setpoint checks can see it: the master's following
+    window (0.2 rad at the crank for 0.1 s) and the monitor's tracking error 105 (5 deg of board
+    angle for 0.05 s); which is first depends on d(board)/d(crank) where the board is."""
+    from swingboard_common import names, qos
+    from swingboard_dynamics import Linkage, LinkageDynamics, default_config
+    from swingboard_msgs.msg import TherapySetpoint, TorqueCommand
+
+    config = default_config()
+    dynamics, linkage = LinkageDynamics(config), Linkage(config)
+    latest = {}
+    bed.client.node.create_subscription(TherapySetpoint, names.SETPOINT,
+                                        lambda message: latest.__setitem__("setpoint", message), qos.CONTROL)
+    deadline = time.monotonic() + 10.0
+    while "setpoint" not in latest and time.monotonic() < deadline:
+        bed.client.spin_for(0.01)
+    os.kill(bed.pid("controller"), signal.SIGKILL)
+    publisher = bed.client.node.create_publisher(TorqueCommand, names.TORQUE_COMMAND, qos.CONTROL)
+    start = bed.session.now()
+    ratio = None
+
+    def send():
+        nonlocal ratio
+        setpoint = latest["setpoint"]
+        drift = DRIFT_RATE * max(0.0, bed.session.now() - start)
+        q, qd = setpoint.crank_angle + drift, setpoint.crank_velocity + DRIFT_RATE
+        if ratio is None:
+            step = 1e-4
+            ratio = abs(linkage.board_angle(q + step) - linkage.board_angle(q - step)) / (2 * step)
+        torque = dynamics.feedforward_torque(q, qd, setpoint.crank_acceleration)
+        message = TorqueCommand(torque=torque, feedforward_torque=torque, source="drifting stand-in",
+                                crank_angle_target=q, crank_velocity_feedforward=qd)
+        _stamp_now(bed, message)
+        publisher.publish(message)
+
+    sent = 0
+    wall_limit = time.monotonic() + 30.0
+    while bed.session.now() - start < 2.5 and time.monotonic() < wall_limit:
+        send()
+        sent += 1
+        bed.client.spin_for(0.002)
+    out.notes.append(f"controller SIGKILL, {sent} stand-in TorqueCommands, CSP target = setpoint + "
+                     f"{DRIFT_RATE:g} rad/s x t at the crank for {bed.session.now() - start:.2f} s simulated; "
+                     f"d(board)/d(crank) {ratio:.3f} at the start: 5 deg of board = "
+                     f"{math.radians(5.0) / ratio:.3f} rad of crank (the master's window 0.2 rad)")
+
+
 @dataclass(frozen=True)
 class Fault:
     name: str
@@ -421,6 +474,8 @@ FAULTS = [
           f"0x607D at -{ENVELOPE_DEG[1]:g} .. +{ENVELOPE_DEG[0]:g} deg", fault_runaway,
           bed_args=("--set", f"driver:board_limit_flexion_deg:={ENVELOPE_DEG[0]}",
                     "--set", f"driver:board_limit_extension_deg:={ENVELOPE_DEG[1]}")),
+    Fault("drifting_target", f"tracking lost smoothly: controller replaced by a stand-in whose CSP target "
+          f"drifts off the setpoint at {DRIFT_RATE:g} rad/s (crank)", fault_drifting_target, observe=0.5),
     Fault("bad_params_file", "params file with a misspelt parameter (proportional_gainn)", kind="params"),
 ]
 
