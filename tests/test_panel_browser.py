@@ -86,7 +86,8 @@ def test_panel_runs_a_session_accepts_a_speed_refuses_a_range_and_stops(bed, pro
 
     session = bed()
     port = _free_port()
-    panel = processes.start([str(pathlib.Path(sys.prefix) / "bin" / "swingboard"), "panel", "--port", str(port)],
+    panel = processes.start([str(pathlib.Path(sys.prefix) / "bin" / "swingboard"), "panel", "--port", str(port),
+                             "--safety-key-file", str(session.run_dir / "safety.key")],   # it verifies the MAC
                             name="panel")
     url = f"http://127.0.0.1:{port}/"
     _wait_http(url, 30.0)
@@ -95,6 +96,7 @@ def test_panel_runs_a_session_accepts_a_speed_refuses_a_range_and_stops(bed, pro
     text = lambda element_id: driver.find_element(By.ID, element_id).text  # noqa: E731
     _wait(lambda: text("connection") == "bed connected (simulated bed)", 30.0, "the bed connected")
     _wait(lambda: text("safety-level").startswith(("OK", "WARN")), 10.0, "safety OK")
+    assert "not verified" not in text("safety-level") and "verified with the bed's key" in text("safety-auth")
     _wait(lambda: driver.find_element(By.ID, "input-board_speed_deg_s").get_attribute("value"), 10.0,
           "the settings loaded")
     driver.save_screenshot(str(screenshots / "1-connected.png"))
