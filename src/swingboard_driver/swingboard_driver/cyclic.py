@@ -45,18 +45,13 @@ class CycleStats:
                     lateness_max=float(late.max()))
 
 
-class CyclicRunner:
-    """Runs ``step(now)`` every ``period`` s in its own thread until :meth:`stop`."""
+class _ThreadRunner:
+    """A loop in its own daemon thread (``_run``, which watches ``_stop``): start, stop, running."""
 
-    def __init__(self, step: Callable[[float], None], period: float, name: str = "driver-cycle",
-                 realtime_priority: int = 0, realtime_cpu: int = -1):
-        self.step = step
-        self.realtime_priority = realtime_priority
-        self.realtime_cpu = realtime_cpu
-        self.realtime_error: str | None = None
-        self.period = period
+    def __init__(self, name: str, realtime_priority: int, realtime_cpu: int):
         self.name = name
-        self.stats = CycleStats(period)
+        self.realtime_priority, self.realtime_cpu = realtime_priority, realtime_cpu
+        self.realtime_error: str | None = None
         self.error: BaseException | None = None
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
@@ -68,6 +63,7 @@ class CyclicRunner:
 
     def stop(self, timeout: float = 2.0):
         self._stop.set()
+        self._wake()
         if self._thread is not None:
             self._thread.join(timeout)
             self._thread = None
@@ -75,6 +71,23 @@ class CyclicRunner:
     @property
     def running(self) -> bool:
         return self._thread is not None and self._thread.is_alive()
+
+    def _wake(self):
+        """Wake the loop from whatever it waits on besides ``_stop`` (nothing here)."""
+
+    def _run(self):
+        raise NotImplementedError
+
+
+class CyclicRunner(_ThreadRunner):
+    """Runs ``step(now)`` every ``period`` s in its own thread until :meth:`stop`."""
+
+    def __init__(self, step: Callable[[float], None], period: float, name: str = "driver-cycle",
+                 realtime_priority: int = 0, realtime_cpu: int = -1):
+        super().__init__(name, realtime_priority, realtime_cpu)
+        self.step = step
+        self.period = period
+        self.stats = CycleStats(period)
 
     def _run(self):
         self.realtime_error = make_current_thread_realtime(self.realtime_priority, self.realtime_cpu)
@@ -99,7 +112,7 @@ class CyclicRunner:
                 scheduled += missed * self.period
 
 
-class LockstepRunner:
+class LockstepRunner(_ThreadRunner):
     """The simulated bed's cycle in lockstep on simulated time (integer ns), in its own thread.
 
     ``ready()`` tells whether every participant is on the graph; until it is (at most
@@ -117,38 +130,20 @@ class LockstepRunner:
                  realtime_cpu: int = -1, start_ns: int | None = None):
         from .lockstep import Pacer
 
+        super().__init__(name, realtime_priority, realtime_cpu)
         self.first, self.advance, self.period_ns = first, advance, period_ns
         self.inputs, self.stall_limit = inputs, stall_limit
         self.ready, self.startup_timeout, self.settle = ready, startup_timeout, settle
         self.on_missing = on_missing
         self.pacer = Pacer(realtime_factor)
-        self.name = name
-        self.realtime_priority, self.realtime_cpu = realtime_priority, realtime_cpu
-        self.realtime_error: str | None = None
-        self.error: BaseException | None = None
         self.stats = CycleStats(period_ns * 1e-9)
         self.stalls = 0                      # steps that went on without a participant
         self.start_ns = start_ns             # None: wait for the participants, start at t = 0
         self.sim_ns = start_ns or 0
         self.stepping = threading.Event()    # set once the first state is published
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
 
-    def start(self):
-        self._stop.clear()
-        self._thread = threading.Thread(target=self._run, name=self.name, daemon=True)
-        self._thread.start()
-
-    def stop(self, timeout: float = 2.0):
-        self._stop.set()
-        self.inputs.wake()
-        if self._thread is not None:
-            self._thread.join(timeout)
-            self._thread = None
-
-    @property
-    def running(self) -> bool:
-        return self._thread is not None and self._thread.is_alive()
+    def _wake(self):
+        self.inputs.wake()                   # a step waiting for its answers
 
     def summary(self) -> dict:
         summary = self.stats.summary()
