@@ -66,6 +66,31 @@ EMCY_POSITION_LIMIT = 0x8612       # reference / software position limit
 FOLLOWING_ERROR_OFF = 0xFFFFFFFF   # 0x6065 value that switches the supervision off
 
 
+def _same(value: int) -> int:
+    return value
+
+
+# Drive-law objects stored as they are (or scaled by a constant) in DriveModelConfig:
+# (index, subindex or None for any) -> (attribute, conversion of the raw value).
+_PLAIN_OBJECTS = {
+    (0x6072, None): ("max_torque_per_mille", _same),
+    (0x6085, None): ("quick_stop_deceleration", float),
+    (0x6060, None): ("mode_of_operation", _same),
+    (0x6080, None): ("max_motor_speed", float),
+    (0x60FB, 1): ("position_gain", lambda value: value * 1e-3),           # 0.001/s
+    (0x6065, None): ("following_error_window", _same),
+    (0x6066, None): ("following_error_timeout", lambda value: value * 1e-3),   # ms
+    (0x60FF, None): ("target_velocity", _same),
+    (0x605A, None): ("quick_stop_option", _same),
+    (0x605C, None): ("disable_operation_option", _same),
+    (0x605D, None): ("halt_option", _same),
+    (0x605E, None): ("fault_reaction_option", _same),
+    (0x6084, None): ("profile_deceleration", float),
+    (0x6098, None): ("homing_method", _same),
+    (0x607C, None): ("home_offset", _same),
+}
+
+
 @dataclass
 class DriveModelConfig:
     """Drive-side settings (the EDS defaults; the master overwrites them by SDO at configure).
@@ -201,46 +226,19 @@ class DriveModel:
         """An SDO write of a drive-profile object (raw value in the EDS's units). False if the
         object is not one the drive law uses (the caller just stores it)."""
         config, scaling = self.config, self.scaling
-        ratio_squared = scaling.gear_ratio ** 2
-        if index == 0x6072:
-            config.max_torque_per_mille = value
-        elif index == 0x6085:
-            config.quick_stop_deceleration = float(value)
-        elif index == 0x6060:
-            config.mode_of_operation = value
-        elif index == 0x6080:
-            config.max_motor_speed = float(value)
-        elif index == 0x60FB and subindex == 1:
-            config.position_gain = value * 1e-3
+        plain = _PLAIN_OBJECTS.get((index, subindex)) or _PLAIN_OBJECTS.get((index, None))
+        if plain is not None:
+            name, convert = plain
+            setattr(config, name, convert(value))
         elif index == 0x60F9 and subindex == 1:
             integral_time = config.velocity_gain / config.velocity_integral_gain if config.velocity_integral_gain else 0.0
-            config.velocity_gain = value * 1e-6 * ratio_squared
+            config.velocity_gain = value * 1e-6 * scaling.gear_ratio ** 2
             config.velocity_integral_gain = config.velocity_gain / integral_time if integral_time else 0.0
         elif index == 0x60F9 and subindex == 2:
             config.velocity_integral_gain = config.velocity_gain / (value * 1e-6) if value else 0.0
         elif index == 0x607D and subindex in (1, 2):
             low, high = config.position_limits
             config.position_limits = (value, high) if subindex == 1 else (low, value)
-        elif index == 0x6065:
-            config.following_error_window = value
-        elif index == 0x6066:
-            config.following_error_timeout = value * 1e-3
-        elif index == 0x60FF:
-            config.target_velocity = value
-        elif index == 0x605A:
-            config.quick_stop_option = value
-        elif index == 0x605C:
-            config.disable_operation_option = value
-        elif index == 0x605D:
-            config.halt_option = value
-        elif index == 0x605E:
-            config.fault_reaction_option = value
-        elif index == 0x6084:
-            config.profile_deceleration = float(value)
-        elif index == 0x6098:
-            config.homing_method = value
-        elif index == 0x607C:
-            config.home_offset = value
         elif index == 0x60C2 and subindex in (1, 2):
             mantissa, exponent = config.interpolation_raw
             config.interpolation_raw = (value, exponent) if subindex == 1 else (mantissa, value)
