@@ -27,7 +27,7 @@ from .drive_description import DriveDescription, load_description, resolve_descr
 from .drive_model import FOLLOWING_ERROR_OFF
 from .pdo import NMT_OPERATIONAL
 from .pdo_layout import layouts
-from .realtime import make_current_thread_realtime
+from .realtime import THREAD_MASTER_RX, make_current_thread_realtime
 from .sync_bus import drain, pause_notifier, resume_notifier
 from .units import DriveScaling
 
@@ -397,7 +397,7 @@ class CanOpenLink:
 
     # -- receive (notifier thread) ---------------------------------------------------------------
     def _count(self, data):
-        make_current_thread_realtime(self.realtime_priority, self.realtime_cpu)   # the notifier thread, once
+        make_current_thread_realtime(self.realtime_priority, self.realtime_cpu, THREAD_MASTER_RX)   # the notifier thread, once
         self.frames_received += 1
         self.bits += pdo.frame_bits(len(data))
 

@@ -13,7 +13,7 @@ from typing import Callable
 
 import numpy as np
 
-from .realtime import make_current_thread_realtime
+from .realtime import THREAD_CYCLE, THREAD_LOCKSTEP, make_current_thread_realtime
 
 logger = logging.getLogger(__name__)
 
@@ -82,7 +82,7 @@ class _ThreadRunner:
 class CyclicRunner(_ThreadRunner):
     """Runs ``step(now)`` every ``period`` s in its own thread until :meth:`stop`."""
 
-    def __init__(self, step: Callable[[float], None], period: float, name: str = "driver-cycle",
+    def __init__(self, step: Callable[[float], None], period: float, name: str = THREAD_CYCLE,
                  realtime_priority: int = 0, realtime_cpu: int = -1):
         super().__init__(name, realtime_priority, realtime_cpu)
         self.step = step
@@ -90,7 +90,7 @@ class CyclicRunner(_ThreadRunner):
         self.stats = CycleStats(period)
 
     def _run(self):
-        self.realtime_error = make_current_thread_realtime(self.realtime_priority, self.realtime_cpu)
+        self.realtime_error = make_current_thread_realtime(self.realtime_priority, self.realtime_cpu, self.name)
         scheduled = time.monotonic()
         while not self._stop.is_set():
             now = time.monotonic()
@@ -126,7 +126,7 @@ class LockstepRunner(_ThreadRunner):
     def __init__(self, first: Callable[[int], None], advance: Callable[[int, int], None], period_ns: int,
                  inputs, stall_limit: float, realtime_factor: float, ready: Callable[[], bool],
                  startup_timeout: float, on_missing: Callable[[list, int], None] | None = None,
-                 settle: float = 0.3, name: str = "driver-lockstep", realtime_priority: int = 0,
+                 settle: float = 0.3, name: str = THREAD_LOCKSTEP, realtime_priority: int = 0,
                  realtime_cpu: int = -1, start_ns: int | None = None):
         from .lockstep import Pacer
 
@@ -152,7 +152,7 @@ class LockstepRunner(_ThreadRunner):
         return summary
 
     def _run(self):
-        self.realtime_error = make_current_thread_realtime(self.realtime_priority, self.realtime_cpu)
+        self.realtime_error = make_current_thread_realtime(self.realtime_priority, self.realtime_cpu, self.name)
         if self.start_ns is None:
             deadline = time.monotonic() + self.startup_timeout
             while not self._stop.is_set() and not self.ready() and time.monotonic() < deadline:

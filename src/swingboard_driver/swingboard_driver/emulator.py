@@ -49,7 +49,7 @@ from .drive_model import POWERED, DriveModel, DriveModelConfig
 from .emulated_od import check_write, emulated_units, read_layouts
 from .sync_bus import drain, pause_notifier, resume_notifier
 from .faults import EMCY_HEARTBEAT, EMCY_PDO_LENGTH, EMCY_RPDO_TIMEOUT, EMCY_SYNC_LOST
-from .realtime import make_current_thread_realtime
+from .realtime import THREAD_DRIVE_RX, THREAD_DRIVE_SUPERVISION, make_current_thread_realtime
 from .units import DriveScaling
 
 logger = logging.getLogger(__name__)
@@ -337,7 +337,7 @@ class EmulatedDrive:
 
     # -- cyclic -------------------------------------------------------------------------------
     def _on_sync(self, can_id, data, timestamp):
-        make_current_thread_realtime(self.realtime_priority, self.realtime_cpu)   # the receive thread, once
+        make_current_thread_realtime(self.realtime_priority, self.realtime_cpu, THREAD_DRIVE_RX)   # the receive thread, once
         if pdo.SYNC_COB_ID in self.drop_rx or self.nmt_state != NMT_OPERATIONAL:
             return
         with self._lock:
@@ -397,7 +397,7 @@ class EmulatedDrive:
 
     # -- supervision thread ---------------------------------------------------------------------
     def _supervise(self):
-        make_current_thread_realtime(self.realtime_priority, self.realtime_cpu)
+        make_current_thread_realtime(self.realtime_priority, self.realtime_cpu, THREAD_DRIVE_SUPERVISION)
         previous = time.monotonic()
         while self._running:
             time.sleep(self.tick)
