@@ -391,7 +391,7 @@ class CanOpenLink:
         return float("inf") if self.drive_heartbeat_at is None else now - self.drive_heartbeat_at
 
     def _send(self, can_id: int, data: bytes):
-        self.bus.send(can.Message(arbitration_id=can_id, data=data, is_extended_id=False))
+        self.bus.send(pdo.frame(can_id, data))
         self.frames_sent += 1
         self.bits += pdo.frame_bits(len(data))
 

@@ -485,5 +485,5 @@ class EmulatedDrive:
         self._transmit(can_id, data)
 
     def _transmit(self, can_id: int, data: bytes):
-        self.bus.send(can.Message(arbitration_id=can_id, data=data, is_extended_id=False))
+        self.bus.send(pdo.frame(can_id, data))
         self.frames_sent += 1

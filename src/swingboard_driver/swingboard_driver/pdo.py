@@ -20,6 +20,8 @@ from __future__ import annotations
 import struct
 from dataclasses import dataclass
 
+import can
+
 SYNC_COB_ID = 0x80
 EMCY_BASE = 0x80
 RPDO1_BASE = 0x200
@@ -146,6 +148,27 @@ def unpack_emcy(data: bytes) -> tuple[int, int]:
 def _check_length(name: str, data: bytes, expected: int):
     if len(data) != expected:
         raise FrameError(f"malformed {name}: {len(data)} bytes, expected {expected}")
+
+
+class Frame(can.Message):
+    """A frame the driver or the emulated drive sends: a ``can.Message`` that a copy shares its
+    data with (frames are not changed after they are sent, as python-can treats them).
+
+    python-can's ``virtual`` bus (sim_can) deep-copies every frame for each receiver, and
+    ``copy.deepcopy`` of the payload bytearray goes the slow generic way: 28 % of the profiled
+    cycle (master + emulated drive, ``bench/bench_driver.py --profile``). A real bus copies the
+    bytes into the kernel; here a shallow copy is the same.
+    """
+
+    __slots__ = ()
+
+    def __deepcopy__(self, memo) -> can.Message:
+        return self.__copy__()
+
+
+def frame(can_id: int, data: bytes) -> Frame:
+    """A standard-ID data frame."""
+    return Frame(arbitration_id=can_id, data=data, is_extended_id=False)
 
 
 def frame_bits(dlc: int) -> int:
