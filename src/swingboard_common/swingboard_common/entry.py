@@ -32,7 +32,7 @@ import rclpy
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor, SingleThreadedExecutor
 
 
-def make_executor(events: bool = False, threads: int = 1):
+def make_executor(events: bool = False, threads: int = 1, lean: bool = False):
     """The executor a node spins in.
 
     Parameters
@@ -47,15 +47,22 @@ def make_executor(events: bool = False, threads: int = 1):
         :class:`~swingboard_common.intake.TakenByThread` subscriptions rely on.
     threads : int
         Without ``events``: 1 for a SingleThreadedExecutor, more for a MultiThreadedExecutor.
+    lean : bool
+        With one thread: :class:`~swingboard_common.lean_executor.LeanExecutor`, rclpy's wait with
+        the ready callbacks run in place (no Task per message, no second wait-set round per
+        callback); the host-loop nodes spin in it.
     """
     if events:
         from rclpy.experimental import EventsExecutor
         return EventsExecutor()
+    if lean and threads <= 1:
+        from swingboard_common.lean_executor import LeanExecutor
+        return LeanExecutor()
     return SingleThreadedExecutor() if threads <= 1 else MultiThreadedExecutor(threads)
 
 
 def run_node(make_node: Callable[[], "rclpy.node.Node"], args=None, threads: int = 1,
-             events: bool = False) -> int:
+             events: bool = False, lean: bool = False) -> int:
     """Create the node with ``make_node()`` after ``rclpy.init`` and spin it until shut down.
 
     Parameters
@@ -68,6 +75,8 @@ def run_node(make_node: Callable[[], "rclpy.node.Node"], args=None, threads: int
         1 for a SingleThreadedExecutor, more for a MultiThreadedExecutor.
     events : bool
         Spin in rclpy's EventsExecutor instead (see :func:`make_executor`: not usable yet).
+    lean : bool
+        Spin in the :class:`~swingboard_common.lean_executor.LeanExecutor` (see :func:`make_executor`).
 
     Returns
     -------
@@ -82,6 +91,7 @@ def run_node(make_node: Callable[[], "rclpy.node.Node"], args=None, threads: int
         print(f"{_program_name()}: not started: the supervisor closed the start gate (bring-up refused)",
               file=sys.stderr)
         return 1
+    name_os_threads()
     rclpy.init(args=sys.argv if args is None else args)
     node = None
     code = 0
@@ -93,7 +103,7 @@ def run_node(make_node: Callable[[], "rclpy.node.Node"], args=None, threads: int
         except Exception as error:  # a node that cannot start says why, in one line
             print(f"{_program_name()}: error: {error}", file=sys.stderr)
             return 1
-        executor = make_executor(events, threads)
+        executor = make_executor(events, threads, lean)
         executor.add_node(node)
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
@@ -108,6 +118,30 @@ def run_node(make_node: Callable[[], "rclpy.node.Node"], args=None, threads: int
         if rclpy.ok():
             rclpy.shutdown()
     return code
+
+
+_PR_SET_NAME = 15
+
+
+def name_os_threads() -> None:
+    """Give every Python thread started from now on its name in the OS too (``/proc/<pid>/task/
+    <tid>/comm``, ``top -H``, ``perf``; the first 15 bytes), so that per-thread CPU figures
+    (``bench/bench_system.py``) say which thread is which. Python 3.12 does not do it (3.14 does)."""
+    if not sys.platform.startswith("linux") or getattr(threading.Thread, "_swingboard_named", False):
+        return
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+    except OSError:
+        return
+    original = threading.Thread._bootstrap_inner
+
+    def bootstrap_named(self):
+        with contextlib.suppress(Exception):
+            libc.prctl(_PR_SET_NAME, ctypes.c_char_p(self.name.encode("utf-8", "replace")[:15]), 0, 0, 0)
+        original(self)
+
+    threading.Thread._bootstrap_inner = bootstrap_named
+    threading.Thread._swingboard_named = True
 
 
 SUPERVISOR_ENV = "SWINGBOARD_SUPERVISOR_PID"

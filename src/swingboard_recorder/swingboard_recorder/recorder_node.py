@@ -374,7 +374,7 @@ def _jsonable(value):
 
 def main(args=None) -> int:
     from swingboard_common.entry import run_node
-    return run_node(RecorderNode, args=args)
+    return run_node(RecorderNode, args=args, lean=True)
 
 
 if __name__ == "__main__":

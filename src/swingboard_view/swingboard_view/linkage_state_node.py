@@ -113,7 +113,7 @@ def tf_message(transforms, stamp) -> TFMessage:
 
 
 def main(args=None) -> int:
-    return run_node(LinkageStatePublisher, args=args)
+    return run_node(LinkageStatePublisher, args=args, lean=True)
 
 
 if __name__ == "__main__":
