@@ -34,6 +34,8 @@ import sys
 import tempfile
 import time
 
+from session_runner import reexec_under_env_sh, run_session
+
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 ENV_MARKER = "SWINGBOARD_BENCH_DRIVE_MODES_ENV"
 DOMAIN_IDS = range(226, 230)         # <= 232 (Fast DDS port arithmetic); bench_lockstep takes 230-232
@@ -56,13 +58,6 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _reexec_under_env_sh(argv: list[str]) -> None:
-    command = f'source "{ROOT}/scripts/env.sh" && exec "{sys.executable}" "$@"'
-    env = dict(os.environ, **{ENV_MARKER: "1"})
-    os.execvpe("bash", ["bash", "-c", command, "bench_drive_modes", str(pathlib.Path(__file__).resolve()), *argv],
-               env)
-
-
 def load() -> str:
     return f"{os.getloadavg()[0]:.2f}"
 
@@ -72,8 +67,6 @@ def _stamp(header) -> float:
 
 
 def run_once(args, mode: str, kind: str, runs_dir: pathlib.Path) -> bool:
-    from swingboard_bringup.bringup import BringupError, Session, parse_args
-    from swingboard_bringup.ros_client import ServiceError
     from swingboard_common import names
     from swingboard_common.qos import CONTROL, STATUS
     from swingboard_msgs.msg import BoardState, ControllerState, SafetyStatus, SessionStatus
@@ -83,19 +76,14 @@ def run_once(args, mode: str, kind: str, runs_dir: pathlib.Path) -> bool:
     stall = kind == "stall"
     sets = [f"driver:drive_mode:={mode}", *args.set] + ([f"driver:lockstep_stall_limit:={STALL_LIMIT}"]
                                                          if stall else [])
-    session_args = parse_args(["--cycles", str(args.cycles), "--no-report", "--realtime-factor",
-                               str(args.realtime_factor),
-                               *[x for entry in sets for x in ("--set", entry)]])
-    session = Session(session_args, run_dir)
-    signal.signal(signal.SIGINT, lambda *_: setattr(session, "interrupted", True))
+    cli = ["--cycles", str(args.cycles), "--no-report", "--realtime-factor", str(args.realtime_factor),
+           *[x for entry in sets for x in ("--set", entry)]]
     errors: list[tuple[float, float]] = []
     boards: list[tuple[float, float, int]] = []
     stops: list[tuple[float, list]] = []
     window = {"start": None, "end": None}
-    stall_at = None
-    stall_wall = 0.0
-    outcome = "not started"
-    load_start = load()
+    stalled = {"at": None, "wall": 0.0}
+    loads = {"start": load()}
 
     def on_controller(message):
         if not message.zero_torque_reason:
@@ -108,48 +96,40 @@ def run_once(args, mode: str, kind: str, runs_dir: pathlib.Path) -> bool:
         if message.level == SafetyStatus.LEVEL_STOP:
             stops.append((_stamp(message.header), [(f.code, f.name) for f in message.active_faults]))
 
-    try:
-        session.bring_up(ROOT / "config")
+    def on_up(session):
         node = session.client.node
         node.create_subscription(ControllerState, names.CONTROLLER_STATE, on_controller, CONTROL)
         node.create_subscription(SafetyStatus, names.SAFETY_STATUS, on_safety, STATUS)
         if stall:
             node.create_subscription(BoardState, names.BOARD_STATE, on_board, CONTROL)
         session.command(names.SESSION_START, f"bench_drive_modes: {mode}")
-        left_idle = False
-        while not session.interrupted:
-            session._check_alive()
-            session.client.spin_for(0.05)
-            status = session.latest.get("session")
-            if status is None:
-                continue
-            if status.state != SessionStatus.STATE_IDLE and window["start"] is None:
-                window["start"], left_idle, load_start = session.now(), True, load()
-            moving = status.state in (SessionStatus.STATE_WARMUP, SessionStatus.STATE_RUNNING)
-            if stall and stall_at is None and moving and session.now() >= window["start"] + STALL_AT:
-                controller = session.processes.get(names.CONTROLLER).process
-                stall_at, wall = session.now(), time.monotonic()
-                os.kill(controller.pid, signal.SIGSTOP)
-                try:
-                    while session.now() < stall_at + STALL and time.monotonic() - wall < 30.0:
-                        session.client.spin_for(0.01)
-                finally:
-                    os.kill(controller.pid, signal.SIGCONT)
-                stall_wall = time.monotonic() - wall
-            if stall and stall_at is not None and session.now() > stall_at + STALL + 2.0:
-                window["end"], outcome = session.now(), f"stall seen, session {status.state_name}"
-                break
-            if status.state == SessionStatus.STATE_FAULTED:
-                window["end"], outcome = session.now(), "faulted"
-                session.spin_until_time(session.now() + 0.5, timeout_sec=5.0)
-                break
-            if left_idle and status.state == SessionStatus.STATE_IDLE:
-                window["end"], outcome = session.now(), "completed"
-                break
-    except (BringupError, ServiceError) as error:
-        outcome = f"failed: {error}"
-    finally:
-        session.close()
+
+    def on_start(session):
+        window["start"], loads["start"] = session.now(), load()
+
+    def on_tick(session, status):
+        moving = status.state in (SessionStatus.STATE_WARMUP, SessionStatus.STATE_RUNNING)
+        if stall and stalled["at"] is None and moving and session.now() >= window["start"] + STALL_AT:
+            controller = session.processes.get(names.CONTROLLER).process
+            stalled["at"], wall = session.now(), time.monotonic()
+            os.kill(controller.pid, signal.SIGSTOP)
+            try:
+                while session.now() < stalled["at"] + STALL and time.monotonic() - wall < 30.0:
+                    session.client.spin_for(0.01)
+            finally:
+                os.kill(controller.pid, signal.SIGCONT)
+            stalled["wall"] = time.monotonic() - wall
+        if stall and stalled["at"] is not None and session.now() > stalled["at"] + STALL + 2.0:
+            return f"stall seen, session {status.state_name}"
+        return None
+
+    def on_end(session, outcome):
+        window["end"] = session.now()
+        if outcome == "faulted":
+            session.spin_until_time(session.now() + 0.5, timeout_sec=5.0)
+
+    outcome = run_session(cli, run_dir, on_up, on_start, on_tick, on_end)
+    load_start, stall_at, stall_wall = loads["start"], stalled["at"], stalled["wall"]
     load_end = load()
     label = f"  {mode:4s} {kind:8s}"
     if window["start"] is None or window["end"] is None:
@@ -181,8 +161,7 @@ def run_once(args, mode: str, kind: str, runs_dir: pathlib.Path) -> bool:
 
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else argv
-    if not os.environ.get(ENV_MARKER):
-        _reexec_under_env_sh(argv)
+    reexec_under_env_sh(__file__, ENV_MARKER, argv)
     args = _parser().parse_args(argv)
     from swingboard_common.domains import reserve_domain_id
 

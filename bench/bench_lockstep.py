@@ -28,6 +28,8 @@ import sys
 import tempfile
 import time
 
+from session_runner import cpu_seconds, load, reexec_under_env_sh, run_session
+
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 ENV_MARKER = "SWINGBOARD_BENCH_LOCKSTEP_ENV"
 DOMAIN_IDS = range(230, 233)
@@ -48,70 +50,28 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _reexec_under_env_sh(argv: list[str]) -> None:
-    command = f'source "{ROOT}/scripts/env.sh" && exec "{sys.executable}" "$@"'
-    env = dict(os.environ, **{ENV_MARKER: "1"})
-    os.execvpe("bash", ["bash", "-c", command, "bench_lockstep", str(pathlib.Path(__file__).resolve()), *argv], env)
-
-
-def cpu_seconds(pid: int) -> float | None:
-    """user + sys CPU time of a process (all its threads), s; None once it is gone."""
-    try:
-        fields = pathlib.Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    except OSError:
-        return None
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
-
-
-def load() -> str:
-    """The load average as ``uptime`` prints it (1, 5, 15 min)."""
-    return ", ".join(f"{value:.2f}" for value in os.getloadavg())
-
-
 def snapshot(session) -> dict:
     return {"wall": time.monotonic(), "sim": session.clock_samples[-1][1] if session.clock_samples else 0.0,
             "load": load(), "cpu": {node.name: cpu_seconds(node.process.pid) for node in session.processes.nodes}}
 
 
 def run_once(args, backend: str, busy: bool, runs_dir: pathlib.Path) -> dict | None:
-    from swingboard_bringup.bringup import BringupError, Session, parse_args
-    from swingboard_bringup.ros_client import ServiceError
-    from swingboard_msgs.msg import SessionStatus
-
     run_dir = runs_dir / f"{backend}-{'busy' if busy else 'quiet'}"
     run_dir.mkdir()
-    session_args = parse_args(["--backend", backend, "--cycles", str(args.cycles), "--start-at", "0.5",
-                               "--realtime-factor", str(args.realtime_factor), "--no-report",
-                               *[x for entry in SESSION + args.set for x in ("--set", entry)]])
-    session = Session(session_args, run_dir)
-    signal.signal(signal.SIGINT, lambda *_: setattr(session, "interrupted", True))
+    cli = ["--backend", backend, "--cycles", str(args.cycles), "--start-at", "0.5",
+           "--realtime-factor", str(args.realtime_factor), "--no-report",
+           *[x for entry in SESSION + args.set for x in ("--set", entry)]]
     burners = [subprocess.Popen([sys.executable, "-c", BUSY]) for _ in range(2 if busy else 0)]
-    start = end = None
-    outcome = "not started"
+    window = {}
     try:
-        session.bring_up(ROOT / "config")
-        left_idle = False
-        while not session.interrupted:
-            session._check_alive()
-            session.client.spin_for(0.05)
-            status = session.latest.get("session")
-            if status is None:
-                continue
-            if status.state != SessionStatus.STATE_IDLE and start is None:
-                start, left_idle = snapshot(session), True
-            if status.state == SessionStatus.STATE_FAULTED:
-                outcome = "faulted"
-                break
-            if left_idle and status.state == SessionStatus.STATE_IDLE:
-                end, outcome = snapshot(session), "completed"
-                break
-    except (BringupError, ServiceError) as error:
-        outcome = f"failed: {error}"
+        outcome = run_session(cli, run_dir, on_start=lambda session: window.update(start=snapshot(session)),
+                              on_end=lambda session, outcome: window.update(end=snapshot(session))
+                              if outcome == "completed" else None)
     finally:
-        session.close()
         for burner in burners:               # only the processes started here, by PID
             burner.send_signal(signal.SIGTERM)
             burner.wait(timeout=5)
+    start, end = window.get("start"), window.get("end")
     if start is None or end is None:
         print(f"  {backend:8s} {'busy' if busy else 'quiet':5s}: {outcome}")
         return None
@@ -129,8 +89,7 @@ def run_once(args, backend: str, busy: bool, runs_dir: pathlib.Path) -> dict | N
 
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else argv
-    if not os.environ.get(ENV_MARKER):
-        _reexec_under_env_sh(argv)
+    reexec_under_env_sh(__file__, ENV_MARKER, argv)
     args = _parser().parse_args(argv)
     from swingboard_common.domains import reserve_domain_id
 
