@@ -16,92 +16,23 @@ this process only), with the load average.
 """
 from __future__ import annotations
 
+import importlib.util
 import math
 import os
 import pathlib
 import sys
-import time
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 for package in ("swingboard_driver", "swingboard_dynamics", "swingboard_controller"):
     sys.path.insert(0, str(ROOT / "src" / package))
 
-from swingboard_dynamics import Linkage, LinkageDynamics, default_config  # noqa: E402
-
-from swingboard_controller.control_law import ControlSettings, PidGains, Reference  # noqa: E402
-from swingboard_controller.model_based_controller import BoardSample, ModelBasedController  # noqa: E402
-from swingboard_driver.backends import dynamics_plant_factory  # noqa: E402
-from swingboard_driver.can_link import LinkSettings  # noqa: E402
-from swingboard_driver.cia402 import MODE_CYCLIC_SYNCHRONOUS_POSITION as CSP  # noqa: E402
-from swingboard_driver.cia402 import MODE_CYCLIC_SYNCHRONOUS_TORQUE as CST  # noqa: E402
-from swingboard_driver.cia402 import DriveState  # noqa: E402
-from swingboard_driver.drive_model import DriveModel  # noqa: E402
-from swingboard_driver.master import INHIBIT_COMMAND_STALE, CycleInput, DriveMaster, Supervision  # noqa: E402
-from swingboard_driver.plant_backend import PlantLink  # noqa: E402
-from swingboard_driver.units import DriveScaling  # noqa: E402
-
-SYNC = 0.001
-SCALING = DriveScaling(131072, 10.0, 1.27)
-CONFIG = default_config()
-LINKAGE = Linkage(CONFIG)
-DYNAMICS = LinkageDynamics(CONFIG, linkage=LINKAGE)
-
-
-def board_motion(t, amplitude=math.radians(18.0), period=8.0):
-    w = 2.0 * math.pi / period
-    ramp = min(1.0, t / 1.0)
-    return ramp * amplitude * math.sin(w * t), ramp * amplitude * w * math.cos(w * t), \
-        -ramp * amplitude * w * w * math.sin(w * t)
-
-
-def run_bed(mode, host_period, seconds, stall=None):
-    make_plant = dynamics_plant_factory("", -1.0, 0.0)
-    q0 = LINKAGE.crank_angle_for_board_angle(0.0, "forward")
-    model = DriveModel(make_plant, SCALING, initial_crank_angle=q0)
-    link = PlantLink(model, LinkSettings(mode=mode, max_torque_per_mille=SCALING.torque_per_mille(34.0)))
-    link.configure()
-    master = DriveMaster(link, SCALING, Supervision(command_hold_time=0.5), SYNC, mode=mode)
-    master.request("enable")
-    settings = ControlSettings(torque_limit=34.0, torque_rate_limit=2000.0, integral_limit=10.0,
-                               transition_time=0.05, max_time_step=2 * host_period, max_state_age=3 * host_period)
-    controller = ModelBasedController(DYNAMICS, CONFIG.load, PidGains(68.0, 128.0, 7.2), settings, "ff_pid")
-    controller.configure_modes(drive_mode=mode)
-    every = max(1, round(host_period / SYNC))
-    inputs = CycleInput(torque=DYNAMICS.gravity_torque(q0), torque_allowed=True, inhibit_flags=0, stop_category=None)
-    errors, stalled, serial, output = [], [], 0, None
-    host_cpu = drive_cpu = 0.0
-    braked = False
-    for k in range(round(seconds / SYNC)):
-        t = k * SYNC
-        in_stall = stall is not None and stall[0] <= t < stall[0] + stall[1]
-        if k % every == 0 and output is not None and output.has_feedback and not in_stall:
-            start = time.process_time()
-            b, bd, bdd = board_motion(t)
-            reference = Reference(*LINKAGE.crank_motion_for_board_motion(b, bd, bdd, "forward"))
-            enabled = output.drive_state == DriveState.OPERATION_ENABLED
-            applied = output.commanded_torque if enabled else controller.holding_torque(output.crank_angle)
-            sample = BoardSample(t, output.crank_angle, output.crank_velocity, output.crank_acceleration,
-                                 output.measured_torque, applied)
-            result = controller.step(reference, sample, t) if enabled else controller.standby(output.crank_angle)
-            serial += 1
-            inputs = CycleInput(torque=result.output.torque, torque_allowed=True, inhibit_flags=0, stop_category=None,
-                                target_crank_angle=reference.crank_angle,
-                                target_crank_velocity=reference.crank_velocity, command_serial=serial)
-            host_cpu += time.process_time() - start
-        elif in_stall:
-            inputs = CycleInput(torque=0.0, torque_allowed=False, inhibit_flags=INHIBIT_COMMAND_STALE,
-                                stop_category=None)
-        start = time.process_time()
-        output = master.cycle(t, inputs)
-        drive_cpu += time.process_time() - start
-        board = LINKAGE.board_angle(model.crank_angle)
-        if in_stall:
-            stalled.append(board)
-            braked |= model.brake_engaged
-        elif t >= 3.0 and (stall is None or t >= stall[0] + stall[1] + 0.5):
-            errors.append(board - board_motion(t)[0])
-    return dict(errors=errors, stalled=stalled, faults=master.faults.texts(), host_cpu=host_cpu / seconds,
-                drive_cpu=drive_cpu / seconds, brake=braked)
+# The bed (controller, master, emulated drive on the plant, head-like swing, stall) is the one
+# src/swingboard_controller/test/test_csp_host_loop.py checks: one set-up for the tests and the bench.
+_SPEC = importlib.util.spec_from_file_location(
+    "csp_host_loop_bed", ROOT / "src" / "swingboard_controller" / "test" / "test_csp_host_loop.py")
+_BED = importlib.util.module_from_spec(_SPEC)
+_SPEC.loader.exec_module(_BED)
+CSP, CST, run_bed = _BED.CSP, _BED.CST, _BED.run_bed
 
 
 def main():
@@ -115,14 +46,14 @@ def main():
         for period in periods:
             plain = run_bed(mode, period, seconds)
             stalled = run_bed(mode, period, seconds, stall=(6.0, 0.3))
-            rms = math.degrees(math.sqrt(sum(e * e for e in plain["errors"]) / len(plain["errors"])))
-            worst = math.degrees(max(map(abs, plain["errors"])))
-            hold = math.degrees(max(abs(b - stalled["stalled"][0]) for b in stalled["stalled"]))
-            after = f"{math.degrees(math.sqrt(sum(e * e for e in stalled['errors']) / len(stalled['errors']))):.4f}"
-            hold_text = f"{hold:.4f}" + (" brake" if stalled["brake"] else "")
-            faults = "; ".join(plain["faults"] + stalled["faults"]) or "none"
+            rms = math.degrees(math.sqrt(sum(e * e for e in plain.errors) / len(plain.errors)))
+            worst = math.degrees(max(map(abs, plain.errors)))
+            hold = math.degrees(max(abs(b - stalled.stalled[0]) for b in stalled.stalled))
+            after = f"{math.degrees(math.sqrt(sum(e * e for e in stalled.errors) / len(stalled.errors))):.4f}"
+            hold_text = f"{hold:.4f}" + (" brake" if stalled.braked else "")
+            faults = "; ".join(plain.master.faults.texts() + stalled.master.faults.texts()) or "none"
             print(f"{name:5} {period * 1e3:7.1f} {rms:8.4f} {worst:8.4f} {hold_text:>14} {after:>12} "
-                  f"{plain['host_cpu']:12.4f} {plain['drive_cpu']:13.4f}  {faults}")
+                  f"{plain.host_cpu:12.4f} {plain.drive_cpu:13.4f}  {faults}")
     print(f"load average at the end {os.getloadavg()[0]:.2f}")
 
 
