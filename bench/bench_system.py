@@ -9,16 +9,18 @@ and no extra subscriber: the figures come from the session's own bag (the record
 message with its DDS reception time), read back with the mcap library after the ordered shutdown.
 
 What it prints, over the measurement window:
-  * CPU per node process: user+sys from /proc/<pid>/stat, % of one core; load average (shared host).
+  * CPU per node process: user+sys from /proc/<pid>/stat, % of one core, and per thread
+    (/proc/<pid>/task/<tid>/stat, by OS thread name; every driver thread, so the emulated drive's
+    share, which a real bed's drive firmware carries, shows apart from the master's); load average.
   * Latency, matched per message (see ``match_controller_inputs`` / ``match_applications``):
       board state k -> the torque command computed from it (controller: transport + compute),
       setpoint -> the torque command that used it,
       torque command -> first board state that applied it (driver) / that measured it (drive's
       torque actual 0x6077 back in a TPDO), and the chains setpoint -> measured, board -> measured;
       plus each topic's stamp -> DDS reception at the recorder.
-  * Control cycles on time from the BoardState stamps (the driver's 1 kHz clock) beside the
-    bare loop's tick times: intervals within 1.5 periods, missed cycles; and the driver's own
-    cycle counters from /diagnostics.
+  * Host periods on time from the BoardState stamps (one per driver ``control_period``) beside the
+    bare 1 kHz loop's tick times: intervals within 1.5 periods, missed periods; and the driver's own
+    SYNC cycle counters from /diagnostics.
 
 Usage: .venv/bin/python bench/bench_system.py [--duration 30] [--settle 4] [--set NODE:NAME:=VALUE]
        [--backend sim_can|plant] [--wall-clock] [--baseline] [--keep-run]
@@ -42,6 +44,8 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
+
+from session_runner import cpu_seconds
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 ENV_MARKER = "SWINGBOARD_BENCH_SYSTEM_ENV"
@@ -101,13 +105,26 @@ def sleep_loop(out: str, priority: int) -> int:
 
 
 # --- CPU -------------------------------------------------------------------------------------------
-def cpu_seconds(pid: int) -> float | None:
-    """user + sys CPU time of a process (all its threads), s; None once it is gone."""
-    try:
-        fields = pathlib.Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    except OSError:
-        return None
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+POLICIES = {0: "", 1: "SCHED_FIFO", 2: "SCHED_RR"}
+
+
+def thread_cpu(pid: int) -> dict[int, tuple[str, float, str]]:
+    """Per thread of a process: tid -> (OS thread name, user + sys CPU s, scheduling policy and priority).
+
+    The nodes name their Python threads in the OS (``swingboard_common.entry.name_os_threads``);
+    a thread started in C++ (DDS) carries the name of the thread that started it.
+    """
+    threads = {}
+    for task in pathlib.Path(f"/proc/{pid}/task").glob("*"):
+        try:
+            text = (task / "stat").read_text()
+        except OSError:
+            continue
+        name, fields = text[text.index("(") + 1:text.rindex(")")], text.rsplit(")", 1)[1].split()
+        policy = POLICIES.get(int(fields[38]), f"policy {fields[38]}")
+        threads[int(task.name)] = (name, (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK"),
+                                   f"{policy} {fields[37]}" if policy else "")
+    return threads
 
 
 # --- the data: the recorder's bag ----------------------------------------------------------------
@@ -295,6 +312,15 @@ WALL_CLOCK = [f"{node}:use_sim_time:=false" for node in ("driver", "controller",
 BASELINE = ["driver:control_period:=0.001", "trajectory_generator:control_rate:=1000.0"]
 
 
+def _effective(overrides: list[str], node: str, name: str) -> float:
+    """A node parameter as the run sets it: the last ``NODE:NAME:=VALUE`` override, else its config value."""
+    value = _config_value(node, name)
+    for entry in overrides:
+        if entry.startswith(f"{node}:{name}:="):
+            value = entry.split(":=", 1)[1]
+    return float(value)
+
+
 def run(args, domain_id: int, label: str = "defaults") -> dict | None:
     from lifecycle_msgs.msg import Transition
     from swingboard_bringup.bringup import START_ORDER, STOP_ORDER, BringupError, Session
@@ -313,6 +339,7 @@ def run(args, domain_id: int, label: str = "defaults") -> dict | None:
     session_args = argparse.Namespace(profile=None, cycles=0, backend=args.backend, hardware=False, params_file=[],
                                       set=SESSION_SETTINGS + (WALL_CLOCK if args.wall_clock else [])
                                       + (BASELINE if label == "baseline" else []) + args.set)
+    host_period = _effective(session_args.set, "driver", "control_period")
     session = Session(session_args, run_dir)
     signal.signal(signal.SIGINT, lambda *_: setattr(session, "interrupted", True))
     signal.signal(signal.SIGTERM, lambda *_: setattr(session, "interrupted", True))
@@ -321,8 +348,9 @@ def run(args, domain_id: int, label: str = "defaults") -> dict | None:
     print(f"bench_system: ROS_DOMAIN_ID={domain_id}, run directory {run_dir}, host {os.cpu_count()} CPUs "
           f"(shared with other work), load average at start {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
     print(f"  nodes: {', '.join(START_ORDER)} (config/<node>.yaml; driver backend {args.backend}, cycle "
-          f"{period * 1e3:g} ms, SCHED_FIFO {priority}); trajectory_generator control_rate "
-          f"{_config_value('trajectory_generator', 'control_rate')} Hz, profile "
+          f"{period * 1e3:g} ms, SCHED_FIFO {priority}; host control_period {host_period * 1e3:g} ms); "
+          f"trajectory_generator control_rate {_effective(session_args.set, 'trajectory_generator', 'control_rate'):g} "
+          f"Hz, profile "
           f"{_config_value('trajectory_generator', 'profile')} "
           f"{_config_value('trajectory_generator', 'flexion_deg')}/{_config_value('trajectory_generator', 'extension_deg')} deg")
     print(f"  overrides: cycles:=0 (unbounded, the bench stops the session), {', '.join(session_args.set)}")
@@ -354,7 +382,7 @@ def run(args, domain_id: int, label: str = "defaults") -> dict | None:
             session.client.__exit__(None, None, None)
     print(f"bench_system: {outcome}; exit codes " + ", ".join(f"{name}={code}" for name, code in codes.items()))
     if figures:
-        report(figures, read_bag(run_dir), baseline_path, scaling, max_torque, period)
+        report(figures, read_bag(run_dir), baseline_path, scaling, max_torque, period, host_period)
     if args.keep_run or not figures:
         print(f"run directory kept: {run_dir} (logs/, bag)")
     else:
@@ -454,6 +482,7 @@ def measure(session, args) -> dict | None:
     pids = {node.name: node.pid for node in session.processes.nodes}
     pids["bench (bring-up client)"] = os.getpid()
     cpu0 = {name: cpu_seconds(pid) for name, pid in pids.items()}
+    threads0 = {name: thread_cpu(pid) for name, pid in pids.items()}
     start_ns, wall0, load0 = time.time_ns(), time.monotonic(), os.getloadavg()
     elapsed = 0.0
     while elapsed < args.duration:
@@ -467,16 +496,41 @@ def measure(session, args) -> dict | None:
               flush=True)
     end_ns, wall1 = time.time_ns(), time.monotonic()
     cpu1 = {name: cpu_seconds(pid) for name, pid in pids.items()}
+    threads1 = {name: thread_cpu(pid) for name, pid in pids.items()}
     load1 = os.getloadavg()
     spin_checked(0.5)                      # messages stamped inside the window still in flight
     window = wall1 - wall0
     cpu = {name: (None if cpu0[name] is None or cpu1[name] is None else (cpu1[name] - cpu0[name]) / window)
            for name in pids}
+    threads = {}
+    for name in pids:            # per thread name: (threads, CPU share, policies); a thread gone counts 0
+        by_name = {}
+        for tid, (thread, seconds, policy) in threads1[name].items():
+            before = threads0[name].get(tid, (thread, 0.0, policy))[1]
+            count, share, policies = by_name.get(thread, (0, 0.0, set()))
+            by_name[thread] = (count + 1, share + (seconds - before) / window, policies | ({policy} - {""}))
+        threads[name] = by_name
     return dict(start_ns=start_ns, end_ns=end_ns, window=window, cpu=cpu, pids=pids, load=(load0, load1),
-                restarts=restarts)
+                restarts=restarts, threads=threads)
 
 
-def report(figures: dict, bag: dict, baseline_path: pathlib.Path, scaling, max_torque: float, period: float) -> None:
+def print_threads(figures: dict, name: str, everything: bool) -> None:
+    """One process's CPU per thread name, largest first (``everything``: also the threads below 0.5 %)."""
+    rows = sorted(figures["threads"].get(name, {}).items(), key=lambda item: -item[1][1])
+    shown = [f"{thread}{f' x{count}' if count > 1 else ''} {share * 100:.1f} %"
+             + (f" ({', '.join(sorted(policies))})" if policies else "")
+             for thread, (count, share, policies) in rows if everything or share >= 0.005]
+    print(f"      threads: {'; '.join(shown) or 'none above 0.5 %'}")
+
+
+DRIVER_THREADS = ("      driver threads: the SYNC cycle thread (SCHED_FIFO) runs the CiA 402 master; on sim_can the "
+                  "emulated drive (what a servo drive's firmware does on a real bed, not the host's CPU) runs in "
+                  "'emulated-drive' and in python-can's bus notifier threads (one per bus end: 'can.notifier fo' = "
+                  "master and drive); 'driver' = the main thread (executor) and the DDS threads it started")
+
+
+def report(figures: dict, bag: dict, baseline_path: pathlib.Path, scaling, max_torque: float, period: float,
+           host_period: float) -> None:
     from swingboard_bringup.bringup import START_ORDER
     from swingboard_common import names
 
@@ -484,8 +538,12 @@ def report(figures: dict, bag: dict, baseline_path: pathlib.Path, scaling, max_t
     print(f"\n== CPU per process over {figures['window']:.1f} s (% of one core; user+sys from /proc/<pid>/stat)")
     for name, share in figures["cpu"].items():
         print(f"  {name:<34} {'gone' if share is None else f'{share * 100:6.1f} %'}   pid {figures['pids'][name]}")
+        print_threads(figures, name, everything=name == "driver")
+        if name == "driver":
+            print(DRIVER_THREADS)
     total = sum(figures["cpu"][name] or 0.0 for name in START_ORDER)
-    print(f"  {'the five nodes together':<34} {total * 100:6.1f} %  of {os.cpu_count()} cores")
+    print(f"  {f'the bed together ({len(START_ORDER)} processes)':<34} {total * 100:6.1f} %  of one core "
+          f"({os.cpu_count()} cores)")
     load0, load1 = figures["load"]
     print(f"  load average (1/5/15 min) at start {load0[0]:.2f} {load0[1]:.2f} {load0[2]:.2f}, at end "
           f"{load1[0]:.2f} {load1[1]:.2f} {load1[2]:.2f}: the host is shared with other work")
@@ -504,8 +562,8 @@ def report(figures: dict, bag: dict, baseline_path: pathlib.Path, scaling, max_t
     def in_window(data):
         return (data["stamp"] >= start_ns) & (data["stamp"] <= end_ns)
 
-    print(f"\n== Messages stamped in the window, as recorded in the bag (rate at 1 kHz would be "
-          f"{figures['window'] * 1e3:.0f})")
+    print(f"\n== Messages stamped in the window, as recorded in the bag (one per host period of "
+          f"{host_period * 1e3:g} ms would be {figures['window'] / host_period:.0f})")
     for label, data in (("board_state", board), ("setpoint", setpoint), ("torque_command", command),
                         ("controller_state", controller)):
         print(f"  {label:<18} {np.count_nonzero(in_window(data)):6d}")
@@ -574,10 +632,11 @@ def report(figures: dict, bag: dict, baseline_path: pathlib.Path, scaling, max_t
         mask = in_window(data)
         print(f"    {label:<44} {percentiles_ms(data['received'][mask] - data['stamp'][mask])}")
 
-    print(f"\n== Control cycles on time (period {period * 1e3:g} ms; an interval within {1.5 * period * 1e3:.1f} ms "
-          "is on time; a longer one counts round(interval / period) - 1 missed periods)")
-    driver = cycle_figures(board["stamp"][in_window(board)], period)
-    print_cycles("driver (BoardState stamps)", driver, period)
+    print(f"\n== Control cycles on time (an interval within 1.5 periods is on time; a longer one counts "
+          f"round(interval / period) - 1 missed periods): BoardState every host period ({host_period * 1e3:g} ms), "
+          f"the bare loop every {period * 1e3:g} ms (the drive's SYNC period)")
+    driver = cycle_figures(board["stamp"][in_window(board)], host_period)
+    print_cycles(f"driver (BoardState stamps, {host_period * 1e3:g} ms)", driver, host_period)
     baseline = None
     if baseline_path.exists():
         ticks = np.load(baseline_path)
@@ -597,8 +656,11 @@ def report(figures: dict, bag: dict, baseline_path: pathlib.Path, scaling, max_t
               f"skipped ({cycles / (cycles + skipped) * 100 if cycles + skipped else 0:.2f} % run); its last 2 s: "
               f"{float(last['on_time_fraction']) * 100:.1f} % started < half a period late, lateness p99 "
               f"{float(last['lateness_p99']) * 1e3:.2f} ms, work p99 {float(last['work_p99']) * 1e6:.0f} us")
+        every = max(1, round(host_period / period))
         print(f"  board states in the bag for the window: {np.count_nonzero(in_window(board))}, cycles the driver ran "
-              f"in it ~{cycles * figures['window'] / seconds:.0f} (a difference = messages the recorder lost)")
+              f"in it ~{cycles * figures['window'] / seconds:.0f}, one board state every {every}: "
+              f"~{cycles * figures['window'] / seconds / every:.0f} (a difference = messages the recorder lost, "
+              f"or host periods the driver skipped)")
 
 
 def main(argv=None) -> int:
