@@ -34,7 +34,14 @@ ROOT = pathlib.Path(__file__).resolve().parents[1]
 ENV_MARKER = "SWINGBOARD_BENCH_REACTION_ENV"
 DOMAIN_IDS = range(230, 233)
 INHIBIT_SAFETY_NOT_OK = 2
-HOST_PERIOD = 0.004
+
+
+def host_period() -> float:
+    """The driver's host control period (config/driver.yaml ``control_period``), s."""
+    import yaml
+
+    return float(yaml.safe_load((ROOT / "config" / "driver.yaml").read_text())["driver"]["ros__parameters"]
+                 ["control_period"])
 
 
 def load() -> str:
@@ -82,8 +89,11 @@ def in_process(trials: int) -> None:
             time.sleep(0.001)
     runner.stop()
     lateness = list(runner.stats.lateness)
-    print(f"  in-process  STOP -> torque withheld: {figures_ms(reactions)}  (goal: within 2 host periods, "
-          f"{2 * HOST_PERIOD * 1e3:g} ms); load average {load()}")
+    period = host_period()
+    within = np.mean(np.asarray(reactions) <= 2 * period) * 100 if reactions else 0.0
+    print(f"  in-process  STOP -> torque withheld: {figures_ms(reactions)}; {within:.1f} % within 2 host periods "
+          f"(goal: all within {2 * period * 1e3:g} ms); {trials - len(reactions)} trials without one within 0.5 s; "
+          f"load average {load()}")
     print(f"              baseline, the cycle's own start lateness: {figures_ms(lateness)}")
 
 
@@ -96,14 +106,18 @@ def across_processes(trials: int, period: float) -> None:
 
     driver = subprocess.Popen([str(pathlib.Path(sys.prefix) / "bin" / "driver"), "--ros-args", "--params-file",
                                str(ROOT / "config" / "driver.yaml"), "-p", "backend:=sim_can", "-p", "autostart:=true",
-                               "-p", "control_period:=0.001", "-p", "realtime_priority:=0"],
+                               "-p", "control_period:=0.001", "-p", "realtime_priority:=0", "-p", "use_sim_time:=false"],
                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    from swingboard_common.lean_executor import LeanExecutor
+
     rclpy.init()
     node = Node("bench_reaction")
+    executor = LeanExecutor()
+    executor.add_node(node)
     safety_pub = node.create_publisher(SafetyStatus, names.SAFETY_STATUS, qos.STATUS)
     torque_pub = node.create_publisher(TorqueCommand, names.TORQUE_COMMAND, qos.CONTROL)
     lock = threading.Lock()
-    state = {"stop_ns": None, "sequence": 0}
+    state = {"stop_ns": None, "sequence": 0, "clear": False}
     reactions, hops = [], []
 
     def on_board(message):
@@ -111,7 +125,9 @@ def across_processes(trials: int, period: float) -> None:
         stamp = message.header.stamp.sec * 1_000_000_000 + message.header.stamp.nanosec
         with lock:
             stop_ns = state["stop_ns"]
-            if stop_ns is not None and stamp >= stop_ns and message.inhibit_flags & INHIBIT_SAFETY_NOT_OK:
+            if stop_ns is None:               # between trials: the driver takes the OK statuses again
+                state["clear"] = not message.inhibit_flags & INHIBIT_SAFETY_NOT_OK
+            elif stamp >= stop_ns and message.inhibit_flags & INHIBIT_SAFETY_NOT_OK:
                 reactions.append((stamp - stop_ns) * 1e-9)
                 hops.append((arrival - stamp) * 1e-9)
                 state["stop_ns"] = None
@@ -135,24 +151,31 @@ def across_processes(trials: int, period: float) -> None:
 
     node.create_timer(0.004, publish_torque)
     ok_timer = node.create_timer(0.01, lambda: publish_safety(0) if state["stop_ns"] is None else None)
+    not_clear = 0
+
+    def spin_for(seconds, until=lambda: False):
+        end = time.monotonic() + seconds
+        while time.monotonic() < end and not until():
+            executor.spin_once(timeout_sec=0.005)
+
     try:
         deadline = time.monotonic() + 20.0                     # the driver configures and comes up
         while time.monotonic() < deadline and node.count_publishers(names.BOARD_STATE) == 0:
-            rclpy.spin_once(node, timeout_sec=0.05)
-        end = time.monotonic() + 2.0
-        while time.monotonic() < end:
-            rclpy.spin_once(node, timeout_sec=0.01)
+            executor.spin_once(timeout_sec=0.05)
+        spin_for(2.0)
         for _ in range(trials):
-            end = time.monotonic() + period
-            while time.monotonic() < end:
-                rclpy.spin_once(node, timeout_sec=0.005)
+            spin_for(period)
+            spin_for(2.0, lambda: state["clear"])              # a STOP counts only from a board state without it
+            if not state["clear"]:
+                not_clear += 1
+                continue
             publish_safety(2)
-            end = time.monotonic() + 0.5
-            while state["stop_ns"] is not None and time.monotonic() < end:
-                rclpy.spin_once(node, timeout_sec=0.001)
-            state["stop_ns"] = None
+            spin_for(0.5, lambda: state["stop_ns"] is None)
+            with lock:
+                state["stop_ns"], state["clear"] = None, False
     finally:
         node.destroy_timer(ok_timer)
+        executor.shutdown(timeout_sec=1.0)
         node.destroy_node()
         rclpy.shutdown()
         driver.terminate()                                     # only the process started here, by PID
@@ -162,7 +185,8 @@ def across_processes(trials: int, period: float) -> None:
             driver.kill()
             driver.wait()
     print(f"  across processes STOP sent -> the first cycle at the drive without torque: {figures_ms(reactions)} "
-          f"(goal p99 < 10 ms); {trials - len(reactions)} trials without one within 0.5 s; load average {load()}")
+          f"(goal p99 < 10 ms); {trials - not_clear - len(reactions)} trials without one within 0.5 s, {not_clear} "
+          f"not tried (the driver still showed the previous STOP after 2 s); load average {load()}")
     print(f"              baseline, that BoardState's one hop driver -> here: {figures_ms(hops)}")
 
 
