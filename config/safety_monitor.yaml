@@ -7,7 +7,7 @@ safety_monitor:
   ros__parameters:
     publish_rate: 100.0
     diagnostics_rate: 1.0
-    intake_period: 0.0005          # s between takes of the 1 kHz inputs by the intake thread
+    intake_period: 0.05            # s, longest wait of the intake thread (it wakes on every input message)
     linkage_config: ""
     patient_load_mass: -1.0        # kg; -1 = the linkage design's load
     patient_load_distance: 0.4     # m, used when patient_load_mass >= 0

@@ -24,6 +24,7 @@ from rcl_interfaces.msg import SetParametersResult
 from std_msgs.msg import String
 from swingboard_common import names, qos
 from swingboard_common.entry import run_node
+from swingboard_common.intake import TakenByThread, taken_by_thread
 from swingboard_common.parameters import ParameterSpec, declare_parameters, validate_choices
 from swingboard_common.safety_auth import SafetyKeyError, StatusAuthenticator, key_from_parameter
 from swingboard_common.session_limits import FixedLimit, SessionLimits
@@ -192,8 +193,17 @@ class ControllerNode(Node):
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, names.DIAGNOSTICS, qos.STATUS)
         self._board_subscription = self.create_subscription(BoardState, names.BOARD_STATE, self._on_board_state,
                                                             qos.CONTROL_LATEST)
-        self.create_subscription(TherapySetpoint, names.SETPOINT, self._on_setpoint, qos.CONTROL_LATEST)
-        self.create_subscription(SafetyStatus, names.SAFETY_STATUS, self._on_safety, qos.STATUS)
+        # On wall time the setpoint and the safety statuses that have arrived are taken when a board
+        # state is computed, instead of an executor round per message: nothing is computed between
+        # two board states, and each round costs a few hundred microseconds of CPU here (they were
+        # 350 of 710 rounds a second). In lockstep they answer the step and run as callbacks.
+        wall = not self._lockstep
+        intake = {"callback_group": TakenByThread()} if wall else {}
+        self._setpoint_subscription = self.create_subscription(
+            TherapySetpoint, names.SETPOINT, taken_by_thread if wall else self._on_setpoint, qos.CONTROL_LATEST,
+            **intake)
+        self._safety_subscription = self.create_subscription(
+            SafetyStatus, names.SAFETY_STATUS, taken_by_thread if wall else self._on_safety, qos.STATUS, **intake)
         self._session_limits = SessionLimits(FIXED_IN_SESSION)
         try:
             key = key_from_parameter(self._values["safety_key_file"])
@@ -341,6 +351,9 @@ class ControllerNode(Node):
             if self._waiting(msg):
                 self._pending = msg
                 return
+        else:
+            take_queued(self._setpoint_subscription, self._on_setpoint)
+            take_queued(self._safety_subscription, self._on_safety)
         self._compute(msg)
 
     def _now(self) -> float:
@@ -555,7 +568,7 @@ class ControllerNode(Node):
 
 
 def main(args=None) -> int:
-    return run_node(ControllerNode, args)
+    return run_node(ControllerNode, args, lean=True)
 
 
 __all__ = ["ControllerNode", "PARAMETERS", "build_parts", "main"]

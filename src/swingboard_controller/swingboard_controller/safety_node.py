@@ -6,8 +6,10 @@ hand switch and the session status; serves the emergency stop and the reset; pub
 or latch changes, ``/diagnostics`` (one status per check) and ``/swingboard/events``.
 Parameters: docs/safety.md and config/safety_monitor.yaml.
 
-The three 1 kHz inputs are taken by an intake thread (every ``intake_period``, all queued messages,
-in order): rclpy's executor costs about twice as much CPU per message. Their subscriptions are
+The three host-rate inputs are taken by an intake thread, which waits on their subscriptions and wakes
+on every arrival (at the latest after ``intake_period``), taking all queued messages in order:
+rclpy's executor costs about twice as much CPU per message, and polling (it took every 0.5 ms
+before) cost a wake-up 2000 times a second whatever the rate. Their subscriptions are
 this node's own (``ros2 node info /safety_monitor`` lists them) in a
 :class:`~swingboard_common.intake.TakenByThread` callback group, which no executor runs.
 Everything else runs in the executor; one lock serialises both threads' use of the monitor.
@@ -32,7 +34,7 @@ from std_msgs.msg import Bool, String
 
 from swingboard_common import names, qos
 from swingboard_common.entry import run_node
-from swingboard_common.intake import TakenByThread, taken_by_thread
+from swingboard_common.intake import TakenByThread, taken_by_thread, wait_for_messages
 from swingboard_common.parameters import ParameterSpec, declare_parameters, validate_parameters
 from swingboard_common.safety_auth import SafetyKeyError, StatusAuthenticator, key_from_parameter, sign_safety
 from swingboard_common.simtime import stamp_ns, to_stamp, uses_sim_time
@@ -49,8 +51,9 @@ BASE_SPECS = (
     ParameterSpec("publish_rate", 100.0, "Hz, rate of SafetyStatus (the heartbeat)", 10.0, 1000.0,
                   read_only=True),
     ParameterSpec("diagnostics_rate", 1.0, "Hz, rate of the /diagnostics array", 0.1, 10.0, read_only=True),
-    ParameterSpec("intake_period", 0.0005, "s between two takes of the queued board state, setpoint and "
-                  "torque command messages (bounds the added reaction time)", 0.0001, 0.002, read_only=True),
+    ParameterSpec("intake_period", 0.05, "s, the longest the intake thread waits for a board state, setpoint "
+                  "or torque command before it looks whether the node is shutting down (it wakes on every "
+                  "arrival and takes all queued messages)", 0.001, 0.5, read_only=True),
     ParameterSpec("linkage_config", "", "path to the linkage design YAML; empty = swingboard_dynamics "
                   "default_config()", read_only=True),
     ParameterSpec("patient_load_mass", -1.0, "kg, patient load at the board for the interaction torque model; "
@@ -190,9 +193,12 @@ class SafetyMonitorNode(Node):
         super().destroy_node()
 
     def _take_loop(self, period: float) -> None:
-        """Intake thread: every ``period`` s, evaluate every queued input message in arrival order per topic."""
-        while not self._stop_intake.wait(period):
+        """Intake thread: wait until an input message arrives (or ``period`` s pass), then evaluate
+        every queued input message in arrival order per topic."""
+        subscriptions = [subscription for subscription, _ in self._inputs]
+        while not self._stop_intake.is_set():
             try:
+                wait_for_messages(self.context, subscriptions, period)
                 for subscription, handler in self._inputs:
                     while (taken := subscription.handle.take_message(subscription.msg_type, False)) is not None:
                         if self._lockstep:
@@ -405,7 +411,7 @@ class SafetyMonitorNode(Node):
 
 
 def main(args=None) -> int:
-    return run_node(lambda: SafetyMonitorNode(raise_priority=True), args=args)
+    return run_node(lambda: SafetyMonitorNode(raise_priority=True), args=args, lean=True)
 
 
 if __name__ == "__main__":

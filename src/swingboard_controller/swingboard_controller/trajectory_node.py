@@ -26,6 +26,7 @@ from std_msgs.msg import String
 
 from swingboard_common import names, qos
 from swingboard_common.entry import run_node
+from swingboard_common.intake import TakenByThread, taken_by_thread
 from swingboard_common.parameters import ParameterSpec, declare_parameters, validate_parameters
 from swingboard_common.safety_auth import SafetyKeyError, StatusAuthenticator, key_from_parameter, sign_session
 from swingboard_common.simtime import stamp_ns, take_queued, to_stamp, uses_sim_time
@@ -118,9 +119,18 @@ class TrajectoryGeneratorNode(Node):
         self._status_publisher = self.create_publisher(SessionStatus, names.SESSION_STATUS, qos.LATCHED)
         self._events_publisher = self.create_publisher(String, names.EVENTS, qos.STATUS)
         self._diagnostics_publisher = self.create_publisher(DiagnosticArray, names.DIAGNOSTICS, 10)
-        self.create_subscription(BoardState, names.BOARD_STATE, self._on_board_state, qos.CONTROL_LATEST)
-        self._safety_subscription = self.create_subscription(SafetyStatus, names.SAFETY_STATUS,
-                                                             self._on_safety_status, qos.STATUS)
+        # On wall time the tick takes the board state and the safety statuses that have arrived
+        # (nothing is published between two ticks), instead of an executor round per message: each
+        # round costs a few hundred microseconds of CPU here, and they were 350 of 610 a second.
+        # In lockstep they arrive as the step's events and run as callbacks.
+        wall = not self._lockstep
+        intake = {"callback_group": TakenByThread()} if wall else {}
+        self._board_subscription = self.create_subscription(
+            BoardState, names.BOARD_STATE, taken_by_thread if wall else self._on_board_state, qos.CONTROL_LATEST,
+            **intake)
+        self._safety_subscription = self.create_subscription(
+            SafetyStatus, names.SAFETY_STATUS, taken_by_thread if wall else self._on_safety_status, qos.STATUS,
+            **intake)
         for service, command in ((names.SESSION_START, self.session.start),
                                  (names.SESSION_PAUSE, self.session.pause),
                                  (names.SESSION_RESUME, self.session.resume),
@@ -224,6 +234,7 @@ class TrajectoryGeneratorNode(Node):
             # right after an OK status is not refused as "STOP (or not received)".
             while self._safety_queue:
                 self._apply_safety(self._safety_queue.popleft())
+            self._take_inputs()
             outcome = {}
             self._guarded(name, lambda: outcome.update(result=command(self._present(), request.reason)))
             result = outcome.get("result", sm.Result(False, "internal error, see the log"))
@@ -282,8 +293,15 @@ class TrajectoryGeneratorNode(Node):
         return pathlib.Path(directory) / f"{preset}.yaml"
 
     # ------------------------------------------------------------- outputs
+    def _take_inputs(self) -> None:
+        """Wall time: hand the board state and the safety statuses that have arrived to their callbacks."""
+        if not self._lockstep:
+            take_queued(self._board_subscription, self._on_board_state)
+            take_queued(self._safety_subscription, self._on_safety_status)
+
     def _on_control_tick(self, instant_ns: int | None = None) -> None:
         if instant_ns is None:
+            self._take_inputs()
             now, stamp_msg = self._now(), self.get_clock().now().to_msg()   # the stamp is the instant sampled
         else:
             now = instant_ns * 1e-9
@@ -391,7 +409,7 @@ class TrajectoryGeneratorNode(Node):
 
 
 def main(args=None) -> int:
-    return run_node(TrajectoryGeneratorNode, args=args)
+    return run_node(TrajectoryGeneratorNode, args=args, lean=True)
 
 
 if __name__ == "__main__":
