@@ -134,50 +134,50 @@ def driver_loop(seconds: float, priority: int, cpu: int, mode: int, host_every: 
     return summary
 
 
-# Where a function's own time belongs: the emulated drive (firmware on a real bed) or the host.
-DRIVE_FILES = ("emulator.py", "drive_model.py", "emulated_od.py", "swingboard_dynamics")
-
-
-def profile_cycles(cycles: int, mode: int, host_every: int, path: str, top: int = 25):
-    """cProfile of ``cycles`` cycles stepped in ONE thread as the lockstep does (master cycle, then
-    the emulated drive takes the frames and answers, then the master decodes them), as fast as it
-    goes: cProfile of Python 3.12 cannot profile the threads of the wall-time run separately."""
+def component_times(cycles: int, mode: int, host_every: int) -> dict:
+    """CPU per cycle (time.thread_time, no profiler) of the parts of a cycle stepped in ONE thread
+    as the lockstep steps them: the master's cycle with the host command and kinematics (its
+    frames sent on the virtual bus), the emulated drive's step (it takes RPDOs and SYNC, runs the
+    drive law and the plant, sends its TPDOs) and the master's decoding of the TPDOs."""
     stack, master, dynamics, linkage, csp = make_bed(mode)
     step, _ = host_step(master, dynamics, linkage, csp, host_every)
     master.request("enable")
     now = 0.0
     stack.begin_lockstep(now)
-    for _ in range(300):                                # to Operation enabled, first commands joined
+    for _ in range(300):
         now += PERIOD
         step(now)
         stack.after_cycle(now)
-    profile = cProfile.Profile()
-    started = time.thread_time()
-    profile.enable()
+    emulator, link = stack.emulator, stack.link
+    clock = time.thread_time_ns
+    spent = dict(master=0, drive=0, decode=0)
     for _ in range(cycles):
         now += PERIOD
+        t0 = clock()
         step(now)
-        stack.after_cycle(now)
-    profile.disable()
-    cpu = time.thread_time() - started
-    drive_state = stack.emulator.model.state.name
+        t1 = clock()
+        emulator.step(now)
+        t2 = clock()
+        link.poll(now)
+        t3 = clock()
+        spent["master"] += t1 - t0
+        spent["drive"] += t2 - t1
+        spent["decode"] += t3 - t2
+    state = emulator.model.state.name
     stack.end_lockstep()
     stack.close()
-    stats = pstats.Stats(profile, stream=io.StringIO())
-    stats.dump_stats(path)
-    own = {"drive": 0.0, "host": 0.0}
-    for (filename, _, _), (_, _, tottime, _, _) in stats.stats.items():
-        own["drive" if any(name in filename for name in DRIVE_FILES) else "host"] += tottime
-    total = sum(own.values()) or 1.0
-    print(f"\n== cProfile of {cycles} cycles in one thread (lockstep stepping, drive {drive_state}; {path}): "
-          f"{cpu / cycles * 1e6:.0f} us CPU per cycle under the profiler; own time in the emulated drive's "
-          f"modules ({', '.join(DRIVE_FILES)}) {own['drive'] / total * 100:.0f} %, the rest (master, link, "
-          f"python-can, canopen, the node's kinematics) {own['host'] / total * 100:.0f} %")
-    for order in ("tottime", "cumulative"):
-        stream = io.StringIO()
-        pstats.Stats(profile, stream=stream).sort_stats(order).print_stats(top)
-        text = stream.getvalue()
-        print(f"-- sorted by {order}\n" + text[text.find("   ncalls"):].rstrip())
+    result = {key: value / cycles / 1000.0 for key, value in spent.items()}
+    result["drive_state"] = state
+    return result
+
+
+def print_components(r: dict, cycles: int, host_every: int):
+    print(f"\n== CPU per cycle, {cycles} cycles stepped in one thread (time.thread_time, no profiler; drive "
+          f"{r['drive_state']}):\n"
+          f"  master cycle, host command, kinematics every {host_every} (frames sent)  {r['master']:6.1f} us  (host)\n"
+          f"  master decoding the TPDOs                                         {r['decode']:6.1f} us  (host)\n"
+          f"  emulated drive: RPDOs + SYNC taken, drive law, plant, TPDOs sent {r['drive']:6.1f} us  "
+          f"(the drive's firmware on a real bed)")
 
 
 # Where a function's own time belongs: the emulated drive (firmware on a real bed) or the host.
@@ -237,6 +237,8 @@ def main():
     parser.add_argument("--runs", type=int, default=2, help="interleaved runs of each loop")
     parser.add_argument("--profile", default="", help="FILE: also cProfile the cycles in one thread (pstats file)")
     parser.add_argument("--profile-cycles", type=int, default=5000)
+    parser.add_argument("--components", type=int, default=5000, metavar="CYCLES",
+                        help="also time the parts of CYCLES cycles stepped in one thread (0 = no)")
     args = parser.parse_args()
     mode = MODE_CYCLIC_SYNCHRONOUS_POSITION if args.mode == "csp" else MODE_CYCLIC_SYNCHRONOUS_TORQUE
     print(f"bench_driver: load average at start {' '.join(f'{x:.2f}' for x in os.getloadavg())}", flush=True)
@@ -274,6 +276,8 @@ def main():
 
 
 def finish(args, mode: int):
+    if args.components:
+        print_components(component_times(args.components, mode, args.host_every), args.components, args.host_every)
     if args.profile:
         profile_cycles(args.profile_cycles, mode, args.host_every, args.profile)
     print(f"bench_driver: load average at end {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
