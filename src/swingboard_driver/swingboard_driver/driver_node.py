@@ -20,6 +20,7 @@ from std_msgs.msg import String
 from std_srvs.srv import Trigger
 from swingboard_common import names, qos
 from swingboard_common.entry import run_node
+from swingboard_common.intake import TakenByThread, taken_by_thread
 from swingboard_common.safety_auth import SafetyKeyError, StatusAuthenticator, key_from_parameter
 from swingboard_common.parameters import ParameterSpec, declare_parameters, validate_choices
 from swingboard_common.simtime import stamp_ns, to_stamp, uses_sim_time
@@ -198,10 +199,19 @@ class DriverNode(LifecycleNode):
         # The inputs (in lockstep: the participants' answers). A request that blocks the executor
         # thread (a transition's quick stop, a service waiting for the cyclic loop) takes them
         # itself while it waits (_take_inputs), so the lockstep steps still wait for the answers.
-        self._input_subscriptions = (
-            self.create_subscription(TorqueCommand, names.TORQUE_COMMAND, self._on_torque_command, qos.CONTROL_LATEST),
-            self.create_subscription(SafetyStatus, names.SAFETY_STATUS, self._on_safety_status, qos.STATUS),
-            self.create_subscription(TherapySetpoint, names.SETPOINT, self._on_setpoint, qos.CONTROL_LATEST))
+        # On wall time the cyclic thread takes them instead, every SYNC cycle, in arrival order
+        # (_take_cycle_inputs; swingboard_common.intake): no executor round per message (250 + 250 +
+        # 100 a second in the executor thread, which also held the GIL against the cycle), and a
+        # message reaches the gate within a cycle of its arrival, blocked executor or not.
+        intake = TakenByThread() if not self._sim_time else None
+        inputs = ((TorqueCommand, names.TORQUE_COMMAND, self._on_torque_command, qos.CONTROL_LATEST),
+                  (SafetyStatus, names.SAFETY_STATUS, self._on_safety_status, qos.STATUS),
+                  (TherapySetpoint, names.SETPOINT, self._on_setpoint, qos.CONTROL_LATEST))
+        self._input_subscriptions = tuple(
+            self.create_subscription(kind, topic, taken_by_thread if intake else handler, profile, callback_group=intake)
+            for kind, topic, handler, profile in inputs)
+        self._cycle_inputs = tuple((subscription, handler) for subscription, (_, _, handler, _)
+                                   in zip(self._input_subscriptions, inputs)) if intake else ()
         self._executor_stopped = False       # set when the process ends: no input is taken any more
         self.create_service(Trigger, names.DRIVER_INIT, self._on_init)
         self.create_service(Trigger, names.DRIVER_ENABLE, self._on_enable)
@@ -401,8 +411,8 @@ class DriverNode(LifecycleNode):
     def _take_inputs(self) -> None:
         """Take every queued input message and handle it as the executor would (executor thread,
         while a request blocks it; never once the process is ending)."""
-        if self._executor_stopped:
-            return
+        if self._executor_stopped or self._cycle_inputs:
+            return                           # wall time: the cyclic thread takes them
         for subscription in self._input_subscriptions:
             try:
                 with subscription.handle:
@@ -520,6 +530,7 @@ class DriverNode(LifecycleNode):
 
     # -- the cycle (cyclic thread) ------------------------------------------------------------------
     def _cycle(self, now: float):
+        self._take_cycle_inputs()
         output = self._master.cycle(now, self._gate.evaluate(now, time.time()))
         self._wall_cycles += 1
         if self._wall_cycles % self._cycles_per_step():
@@ -531,6 +542,22 @@ class DriverNode(LifecycleNode):
                 raise
             # SIGINT/SIGTERM shut the context down under this thread: keep cycling (the drive
             # stays supervised and gets stopped by destroy_node), stop publishing.
+
+    def _take_cycle_inputs(self):
+        """Wall time (cyclic thread): hand every message waiting in the input subscriptions to its
+        handler, in order; never once the process is ending."""
+        if self._executor_stopped:
+            return
+        for subscription, handler in self._cycle_inputs:
+            try:
+                with subscription.handle:
+                    while (taken := subscription.handle.take_message(subscription.msg_type, False)) is not None:
+                        handler(taken[0])
+            except Exception:                # the context shut down under this thread: the process ends
+                if self.context.ok():
+                    raise
+                self._executor_stopped = True
+                return
 
     def _publish_board_state(self, output, stamp=None):
         stamp = self.get_clock().now().to_msg() if stamp is None else stamp
