@@ -523,10 +523,10 @@ def print_threads(figures: dict, name: str, everything: bool) -> None:
     print(f"      threads: {'; '.join(shown) or 'none above 0.5 %'}")
 
 
-DRIVER_THREADS = ("      driver threads: the SYNC cycle thread (SCHED_FIFO) runs the CiA 402 master; on sim_can the "
-                  "emulated drive (what a servo drive's firmware does on a real bed, not the host's CPU) runs in "
-                  "'emulated-drive' and in python-can's bus notifier threads (one per bus end: 'can.notifier fo' = "
-                  "master and drive); 'driver' = the main thread (executor) and the DDS threads it started")
+DRIVER_THREADS = ("      driver threads: 'driver-cycle' (SCHED_FIFO) runs the SYNC cycle and the CiA 402 master, "
+                  "'master-can-rx' the master's CAN receive; on sim_can 'emu-drive-rx' and 'emu-drive-sup' are the "
+                  "emulated drive (what a real bed's servo drive does in its own firmware, not the host's CPU); "
+                  "'driver' = the main thread (executor) and the DDS threads it started")
 
 
 def report(figures: dict, bag: dict, baseline_path: pathlib.Path, scaling, max_torque: float, period: float,
