@@ -523,6 +523,7 @@ def print_threads(figures: dict, name: str, everything: bool) -> None:
     print(f"      threads: {'; '.join(shown) or 'none above 0.5 %'}")
 
 
+EMULATED_DRIVE_THREADS = ("emu-",)   # the driver's threads that run the emulated drive (sim_can)
 DRIVER_THREADS = ("      driver threads: 'driver-cycle' (SCHED_FIFO) runs the SYNC cycle and the CiA 402 master, "
                   "'master-can-rx' the master's CAN receive; on sim_can 'emu-drive-rx' and 'emu-drive-sup' are the "
                   "emulated drive (what a real bed's servo drive does in its own firmware, not the host's CPU); "
@@ -544,6 +545,10 @@ def report(figures: dict, bag: dict, baseline_path: pathlib.Path, scaling, max_t
     total = sum(figures["cpu"][name] or 0.0 for name in START_ORDER)
     print(f"  {f'the bed together ({len(START_ORDER)} processes)':<34} {total * 100:6.1f} %  of one core "
           f"({os.cpu_count()} cores)")
+    emulated = sum(share for thread, (_, share, _) in figures["threads"].get("driver", {}).items()
+                   if thread.startswith(EMULATED_DRIVE_THREADS))
+    print(f"  {'... without the emulated drive':<34} {(total - emulated) * 100:6.1f} %  (its threads "
+          f"{', '.join(EMULATED_DRIVE_THREADS)}*: {emulated * 100:.1f} %, a real bed's drive firmware)")
     load0, load1 = figures["load"]
     print(f"  load average (1/5/15 min) at start {load0[0]:.2f} {load0[1]:.2f} {load0[2]:.2f}, at end "
           f"{load1[0]:.2f} {load1[1]:.2f} {load1[2]:.2f}: the host is shared with other work")
