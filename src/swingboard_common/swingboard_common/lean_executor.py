@@ -135,19 +135,20 @@ class LeanExecutor(SingleThreadedExecutor):
         return callback(*args), False
 
     def _run_timer(self, timer) -> None:
+        if self._take(timer, lambda handle: handle.call_timer() or True):
+            self._call(timer.callback)
+
+    @staticmethod
+    def _take(entity, take):
+        """``take(handle)`` while the entity's handle is held; None if the entity is being destroyed."""
         try:
-            with timer.handle:
-                timer.handle.call_timer()
+            with entity.handle:
+                return take(entity.handle)
         except InvalidHandle:
-            return
-        self._call(timer.callback)
+            return None
 
     def _run_subscription(self, sub) -> None:
-        try:
-            with sub.handle:
-                taken = sub.handle.take_message(sub.msg_type, sub.raw)
-        except InvalidHandle:
-            return
+        taken = self._take(sub, lambda handle: handle.take_message(sub.msg_type, sub.raw))
         if taken is None:
             return
         if sub._callback_type is Subscription.CallbackType.MessageOnly:
@@ -156,11 +157,8 @@ class LeanExecutor(SingleThreadedExecutor):
             self._call(sub.callback, *taken)
 
     def _run_client(self, client) -> None:
-        try:
-            with client.handle:
-                header, response = client.handle.take_response(client.srv_type.Response)
-        except InvalidHandle:
-            return
+        header, response = self._take(client, lambda handle: handle.take_response(client.srv_type.Response)) \
+            or (None, None)
         if header is None:
             return
         try:
@@ -171,11 +169,8 @@ class LeanExecutor(SingleThreadedExecutor):
         future.set_result(response)           # done callbacks become tasks, run by rclpy's path
 
     def _run_service(self, service) -> None:
-        try:
-            with service.handle:
-                request, header = service.handle.service_take_request(service.srv_type.Request)
-        except InvalidHandle:
-            return
+        request, header = self._take(service, lambda handle: handle.service_take_request(
+            service.srv_type.Request)) or (None, None)
         if header is None:
             return
         if inspect.iscoroutinefunction(service.callback):
