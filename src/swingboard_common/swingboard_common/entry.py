@@ -62,7 +62,8 @@ def make_executor(events: bool = False, threads: int = 1, lean: bool = False):
 
 
 def run_node(make_node: Callable[[], "rclpy.node.Node"], args=None, threads: int = 1,
-             events: bool = False, lean: bool = False) -> int:
+             events: bool = False, lean: bool = False,
+             finish_first: bool = False) -> int:
     """Create the node with ``make_node()`` after ``rclpy.init`` and spin it until shut down.
 
     Parameters
@@ -77,12 +78,22 @@ def run_node(make_node: Callable[[], "rclpy.node.Node"], args=None, threads: int
         Spin in rclpy's EventsExecutor instead (see :func:`make_executor`: not usable yet).
     lean : bool
         Spin in the :class:`~swingboard_common.lean_executor.LeanExecutor` (see :func:`make_executor`).
+    finish_first : bool
+        SIGINT and SIGTERM (so SIGHUP and the supervisor's death too) end the spin but leave the
+        ROS context up until the node is destroyed, so ``destroy_node`` can still publish and take
+        (the driver's quick stop goes out and is recorded, the recorder records it). rclpy's own
+        handlers shut the context down at the signal; here both signals are blocked in every
+        thread and taken by one waiting thread (:func:`_take_stop_signals`), which wakes the
+        spin to end it (a second signal changes nothing; SIGKILL still ends the process).
 
     Returns
     -------
     int
         Process exit code: 0 on a normal shutdown, 1 if the node failed to start or crashed.
     """
+    if finish_first and hasattr(signal, "sigwait"):
+        # Blocked before any thread exists (the SIGHUP thread, rclpy's and DDS's inherit it).
+        signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
     if not supervise():
         print(f"{_program_name()}: error: supervisor {os.environ.get(SUPERVISOR_ENV)} is gone; not starting",
               file=sys.stderr)
@@ -92,7 +103,12 @@ def run_node(make_node: Callable[[], "rclpy.node.Node"], args=None, threads: int
               file=sys.stderr)
         return 1
     name_os_threads()
-    rclpy.init(args=sys.argv if args is None else args)
+    if finish_first:
+        from rclpy.signals import SignalHandlerOptions
+        rclpy.init(args=sys.argv if args is None else args, signal_handler_options=SignalHandlerOptions.NO)
+        stop = _take_stop_signals()
+    else:
+        rclpy.init(args=sys.argv if args is None else args)
     node = None
     code = 0
     try:
@@ -105,7 +121,12 @@ def run_node(make_node: Callable[[], "rclpy.node.Node"], args=None, threads: int
             return 1
         executor = make_executor(events, threads, lean)
         executor.add_node(node)
-        executor.spin()
+        if finish_first:
+            stop.executor = executor
+            while not stop.is_set():
+                executor.spin_once()         # the signal thread wakes it
+        else:
+            executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except Exception:
@@ -142,6 +163,37 @@ def name_os_threads() -> None:
 
     threading.Thread._bootstrap_inner = bootstrap_named
     threading.Thread._swingboard_named = True
+
+
+class _StopSignal(threading.Event):
+    """Set by SIGINT/SIGTERM (``finish_first``); wakes ``executor`` (set once it spins)."""
+    executor = None
+
+
+def _take_stop_signals() -> _StopSignal:
+    """``finish_first``: a thread takes SIGINT/SIGTERM (blocked in every thread), sets the event
+    the spin loop checks and wakes its executor; later signals are taken and dropped.
+
+    Threads that existed before the signals were blocked (numpy's OpenBLAS workers, started at
+    import) can still receive them: there a Python handler, run by the main thread, hands the
+    signal on to the waiting thread, instead of the default action ending the process.
+    """
+    stop = _StopSignal()
+
+    def wait_for_stop():
+        while True:
+            signal.sigwait({signal.SIGINT, signal.SIGTERM})
+            stop.set()
+            executor = stop.executor
+            if executor is not None:
+                with contextlib.suppress(Exception):
+                    executor.wake()
+
+    thread = threading.Thread(target=wait_for_stop, name="stop-signals", daemon=True)
+    thread.start()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda signum, _frame: signal.pthread_kill(thread.ident, signum))
+    return stop
 
 
 SUPERVISOR_ENV = "SWINGBOARD_SUPERVISOR_PID"

@@ -212,7 +212,7 @@ class DriverNode(LifecycleNode):
             for kind, topic, handler, profile in inputs)
         self._cycle_inputs = tuple((subscription, handler) for subscription, (_, _, handler, _)
                                    in zip(self._input_subscriptions, inputs)) if intake else ()
-        self._executor_stopped = False       # set when the process ends: no input is taken any more
+        self._executor_stopped = False       # set once the context is gone: no input is taken any more
         self.create_service(Trigger, names.DRIVER_INIT, self._on_init)
         self.create_service(Trigger, names.DRIVER_ENABLE, self._on_enable)
         self.create_service(Trigger, names.DRIVER_HALT, self._on_halt)
@@ -358,12 +358,13 @@ class DriverNode(LifecycleNode):
             return response
 
     def destroy_node(self):
-        # The executor has stopped (the process is ending, its context shut down by the signal):
-        # nothing takes the participants' answers any more, so in lockstep the steps go on
-        # without them while the crank stops.
-        self._executor_stopped = True
-        self._inputs.leave_out(LOCKSTEP_INPUTS)
-        self._stop_motion()                  # a process ending on SIGINT/SIGTERM stops the crank first
+        # The process ends (SIGINT/SIGTERM/SIGHUP: run_node's finish_first leaves the context up):
+        # the crank is stopped first and its steps still go out. While the context lives the
+        # answers are taken as in any blocking request (a participant that is ending too is left
+        # out after the stall limit); without it nothing can take them.
+        if not self.context.ok():
+            self._stop_taking_inputs()
+        self._stop_motion()
         self._release()
         super().destroy_node()
 
@@ -421,8 +422,14 @@ class DriverNode(LifecycleNode):
             except Exception:            # the context shut down under the request: the process ends
                 if self.context.ok():
                     raise
-                self._executor_stopped = True
+                self._stop_taking_inputs()
                 return
+
+    def _stop_taking_inputs(self) -> None:
+        """The context is gone: no input is taken any more, so in lockstep the steps go on
+        without the participants' answers (they are never waited for again)."""
+        self._executor_stopped = True
+        self._inputs.leave_out(LOCKSTEP_INPUTS)
 
     def _start_cycle(self, resume_ns: int | None = None):
         """Start the cyclic thread; in lockstep ``resume_ns`` continues simulated time there."""
@@ -975,5 +982,6 @@ def _make_driver() -> DriverNode:
 
 
 def main(args=None):
-    """The ``driver`` executable (swingboard_common.entry.run_node)."""
-    return run_node(_make_driver, args)
+    """The ``driver`` executable (swingboard_common.entry.run_node): on SIGINT/SIGTERM/SIGHUP its
+    context stays up until the crank is stopped, so the stop is published (``finish_first``)."""
+    return run_node(_make_driver, args, finish_first=True)

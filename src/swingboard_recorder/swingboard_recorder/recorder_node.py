@@ -40,6 +40,9 @@ from .definitions import DefinitionError
 from .rosbag2_format import qos_record
 
 DEFAULT_TOPICS = [names.NAMESPACE + "/*", names.DIAGNOSTICS, names.PARAMETER_EVENTS, names.ROSOUT]
+# s the recorder, ending, waits for the driver's board-state publisher to go (below the bring-up's
+# 5 s grace between SIGINT, SIGTERM and SIGKILL; the driver's quick stop may wait a 2 s stall limit)
+FINISH_WAIT = 4.0
 SESSION_RECORD = "swingboard/session"
 PARAMETERS_RECORD = "swingboard/parameters/"
 
@@ -346,9 +349,23 @@ class RecorderNode(Node):
         self._diagnostics.publish(array)
 
     def destroy_node(self) -> None:
-        """Stop receiving, then finish the bag (summary, metadata) before the node goes."""
+        """Record what the driver still publishes (at most ``FINISH_WAIT`` s), then stop receiving
+        and finish the bag (summary, metadata) before the node goes.
+
+        When every node gets its signal at once (the supervisor died: PR_SET_PDEATHSIG), the
+        driver stops the crank first and publishes those steps; the recorder waits for the
+        driver's board-state publisher to leave the graph, so the record ends with the stop. In
+        the ordered shutdown the driver has gone before and nothing is waited for.
+        """
         if self._stop_intake.is_set():
             return
+        deadline = time.monotonic() + FINISH_WAIT
+        try:
+            while (self.context.ok() and time.monotonic() < deadline and self.intake_error is None
+                   and self.count_publishers(names.BOARD_STATE) > 0):
+                time.sleep(0.05)
+        except Exception:     # the context went meanwhile: close what was taken
+            pass
         self._stop_intake.set()
         self._intake_thread.join()
         self._sources = ()
@@ -374,7 +391,7 @@ def _jsonable(value):
 
 def main(args=None) -> int:
     from swingboard_common.entry import run_node
-    return run_node(RecorderNode, args=args, lean=True)
+    return run_node(RecorderNode, args=args, lean=True, finish_first=True)
 
 
 if __name__ == "__main__":
