@@ -186,18 +186,29 @@ class PowerStateMachine:
     fault_reaction_timeout : float
         s, how long a reset waits for the drive to leave Fault reaction active.
     quick_stop_timeout : float
-        s in Quick stop active after which the master sends disable voltage even though the drive
-        has not reported the quick stop finished (statusword bit 10).
+        s, the floor of the bound on Quick stop active: the master sends disable voltage, though
+        the drive has not reported the quick stop finished (statusword bit 10), only after
+        ``max(quick_stop_timeout, speed / quick_stop_deceleration + quick_stop_margin)`` s there,
+        speed being the largest crank speed (rad/s) seen there: never before the ramp could end.
+    quick_stop_deceleration : float
+        rad/s^2 at the crank, the quick-stop ramp the drive was given (0x6085); None = no
+        ramp-derived bound (only ``quick_stop_timeout``).
+    quick_stop_margin : float
+        s added to the ramp's duration (the drive's velocity loop lags its ramp reference).
     """
 
     def __init__(self, reset_pulse_time: float = 0.005, fault_reaction_timeout: float = 1.0,
-                 quick_stop_timeout: float = 2.0):
+                 quick_stop_timeout: float = 2.0, quick_stop_deceleration: float | None = None,
+                 quick_stop_margin: float = 0.5):
         self.reset_pulse_time = reset_pulse_time
         self.fault_reaction_timeout = fault_reaction_timeout
         self.quick_stop_timeout = quick_stop_timeout
+        self.quick_stop_deceleration = quick_stop_deceleration
+        self.quick_stop_margin = quick_stop_margin
         self._reset: dict | None = None
         self.reset_outcome: ResetOutcome | None = None
         self._quick_stop_since: float | None = None
+        self._quick_stop_speed = 0.0             # rad/s, the largest crank speed in Quick stop active
 
     def request_fault_reset(self, now: float = 0.0):
         """Start a fault reset at ``now`` (s); it acts once the drive is in Fault."""
@@ -208,26 +219,41 @@ class PowerStateMachine:
     def fault_reset_pending(self) -> bool:
         return self._reset is not None
 
-    def step(self, state: DriveState, target: Target, now: float = 0.0, statusword: int = 0) -> int:
-        """The controlword for this cycle, given the drive's reported state, the target, ``now`` (s)
-        and the statusword it came from (bit 10 in Quick stop active: the quick stop is finished)."""
+    def step(self, state: DriveState, target: Target, now: float = 0.0, statusword: int = 0,
+             crank_velocity: float = 0.0) -> int:
+        """The controlword for this cycle, given the drive's reported state, the target, ``now`` (s),
+        the statusword it came from (bit 10 in Quick stop active: the quick stop is finished) and
+        the crank velocity it reported (rad/s; bounds how long a quick stop may take)."""
         if self._reset is not None:
             word = self._reset_step(state, now)
             if word is not None:
                 return word
-        if self._quick_stop_finished(state, statusword, now):
+        if self._quick_stop_finished(state, statusword, now, crank_velocity):
             return CW_DISABLE_VOLTAGE              # transition 12: power stage off, the brake holds
         return _STEP.get(target, {}).get(state, CW_DISABLE_VOLTAGE)
 
-    def _quick_stop_finished(self, state: DriveState, statusword: int, now: float) -> bool:
+    def _quick_stop_finished(self, state: DriveState, statusword: int, now: float,
+                             crank_velocity: float = 0.0) -> bool:
         """In Quick stop active: the drive reports the quick stop finished (bit 10; options 5-8
-        stay there), or it has been there ``quick_stop_timeout`` s."""
+        stay there), or it has been there longer than its ramp can take (:meth:`quick_stop_bound`)."""
         if state != DriveState.QUICK_STOP_ACTIVE:
-            self._quick_stop_since = None
+            self._quick_stop_since, self._quick_stop_speed = None, 0.0
             return False
         if self._quick_stop_since is None:
             self._quick_stop_since = now
-        return bool(statusword & SW_TARGET_REACHED) or now - self._quick_stop_since >= self.quick_stop_timeout
+        self._quick_stop_speed = max(self._quick_stop_speed, abs(crank_velocity))
+        return bool(statusword & SW_TARGET_REACHED) or now - self._quick_stop_since >= self.quick_stop_bound()
+
+    def quick_stop_bound(self) -> float:
+        """s in Quick stop active before disable voltage without bit 10: the ramp from the largest
+        crank speed seen there at ``quick_stop_deceleration``, plus ``quick_stop_margin``, and never
+        less than ``quick_stop_timeout`` (a drive that leaves by itself, options 1/2, or reports
+        bit 10, options 5/6, is never cut by it; the floor keeps a stop that began near standstill,
+        or a velocity reading that lags the drive by a cycle, from being cut after the margin)."""
+        if not self.quick_stop_deceleration or self.quick_stop_deceleration <= 0.0:
+            return self.quick_stop_timeout
+        ramp = self._quick_stop_speed / self.quick_stop_deceleration + self.quick_stop_margin
+        return max(self.quick_stop_timeout, ramp)
 
     def _reset_step(self, state: DriveState, now: float) -> int | None:
         reset = self._reset

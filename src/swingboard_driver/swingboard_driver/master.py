@@ -106,8 +106,12 @@ class Supervision:
     fault_reaction_timeout : float
         s a fault reset waits for the drive to leave Fault reaction active.
     quick_stop_timeout : float
-        s in Quick stop active after which disable voltage is sent even if the drive has not
-        reported the quick stop finished (statusword bit 10, 0x605A options 5/6).
+        s, the floor of the time in Quick stop active after which disable voltage is sent even if
+        the drive has not reported the quick stop finished (statusword bit 10, 0x605A options
+        5/6); the bound is the ramp from the crank speed at the link's 0x6085 deceleration plus
+        ``quick_stop_margin`` when that is longer (``PowerStateMachine.quick_stop_bound``).
+    quick_stop_margin : float
+        s added to that ramp's duration.
     reset_check_time : float
         s after the fault reset during which the drive must leave Fault.
     recover_window : float
@@ -139,6 +143,7 @@ class Supervision:
     command_hold_time: float = 0.0
     fault_reaction_timeout: float = 1.0
     quick_stop_timeout: float = 2.0
+    quick_stop_margin: float = 0.5
     reset_check_time: float = 0.1
     recover_window: float = 0.1
     emcy_decision_time: float = 0.01
@@ -215,8 +220,14 @@ class DriveMaster:
         self.faults = FaultLatch()
         self.events: queue.SimpleQueue = queue.SimpleQueue()   # (text) for logs / /swingboard/events
         self.intent = Intent.DISABLED
+        # The quick-stop ramp bound: the 0x6085 the master wrote (the link's settings), else the
+        # supervision's stale-command deceleration (its default is the quick-stop deceleration).
+        settings = getattr(link, "settings", None)
         self._psm = PowerStateMachine(fault_reaction_timeout=supervision.fault_reaction_timeout,
-                                      quick_stop_timeout=supervision.quick_stop_timeout)
+                                      quick_stop_timeout=supervision.quick_stop_timeout,
+                                      quick_stop_deceleration=getattr(settings, "quick_stop_deceleration",
+                                                                      supervision.hold_deceleration),
+                                      quick_stop_margin=supervision.quick_stop_margin)
         self._requests: queue.SimpleQueue = queue.SimpleQueue()
         self._unwrapper = PositionUnwrapper()
         self._state = DriveState.UNKNOWN
@@ -287,7 +298,7 @@ class DriveMaster:
         self._waiting_for_mode = False
         target = self._target(inputs, now)
         self._track_enable(now, target)
-        controlword = self._psm.step(self._state, target, now, self._statusword)
+        controlword = self._psm.step(self._state, target, now, self._statusword, self._crank_velocity)
         inhibit = inputs.inhibit_flags
         if self._pending_emcy:
             inhibit |= INHIBIT_EMCY_UNDECIDED

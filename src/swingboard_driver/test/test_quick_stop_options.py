@@ -30,10 +30,11 @@ def make_plant():
 class Bed:
     """Master + drive model on the plant backend, on a simulated clock."""
 
-    def __init__(self, make_plant, quick_stop_option):
+    def __init__(self, make_plant, quick_stop_option, quick_stop_deceleration=4.0):
         self.dynamics = make_plant.dynamics
         self.model = DriveModel(make_plant, SCALING, initial_crank_angle=START)
-        self.link = PlantLink(self.model, LinkSettings(max_torque_per_mille=2677))
+        self.link = PlantLink(self.model, LinkSettings(max_torque_per_mille=2677,
+                                                       quick_stop_deceleration=quick_stop_deceleration))
         self.link.configure()
         self.model.write_object(0x605A, 0, quick_stop_option)
         self.master = DriveMaster(self.link, SCALING, Supervision(over_speed=10.0), PERIOD)
@@ -113,3 +114,45 @@ def test_the_master_bounds_quick_stop_active_when_the_drive_never_reports_it_fin
     assert fresh.step(DriveState.QUICK_STOP_ACTIVE, Target.QUICK_STOP, 0.001, finished) == CW_DISABLE_VOLTAGE
     # Toward Operation enabled too (safety OK again during the stop): end it, then walk up.
     assert fresh.step(DriveState.QUICK_STOP_ACTIVE, Target.OPERATION_ENABLED, 0.002, finished) == CW_DISABLE_VOLTAGE
+
+
+@pytest.mark.parametrize("option", [1, 2])
+def test_a_quick_stop_ramp_longer_than_the_timeout_floor_ends_at_standstill_not_on_the_brake(make_plant, option):
+    """0x6085 = 0.3 rad/s^2 from > 1 rad/s: the ramp takes > 3 s, longer than quick_stop_timeout
+    (2 s). Before: the master sent disable voltage 2 s into Quick stop active, the crank still
+    turning, and the brake caught the motion. Now the bound is the ramp from the crank speed
+    (speed / 0x6085 + margin), so the drive ends the ramp itself (options 1/2: Switch on
+    disabled at standstill)."""
+    bed = Bed(make_plant, option, quick_stop_deceleration=0.3)
+    bed.enable_and_move()
+    assert bed.run(3.0, lambda: abs(bed.model.crank_velocity) > 1.0), bed.model.crank_velocity
+    bed.master.request("halt")
+    assert bed.run(0.1, lambda: bed.model.state == DriveState.QUICK_STOP_ACTIVE)
+    speed_at_power_off, speed = [], [abs(bed.model.crank_velocity)]
+
+    def switched_off():
+        # The speed of the cycle before the power went off (once off, the brake holds the crank).
+        if bed.model.state == DriveState.SWITCH_ON_DISABLED:
+            speed_at_power_off.append(speed[0])
+            return True
+        speed[0] = abs(bed.model.crank_velocity)
+        return False
+
+    assert bed.run(8.0, switched_off), bed.model.state.name
+    assert speed_at_power_off[0] < 0.05, f"power off at {speed_at_power_off[0]:.3f} rad/s: the brake caught the motion"
+    assert bed.model.brake_engaged
+
+
+def test_the_quick_stop_bound_is_the_ramp_from_the_crank_speed_never_below_the_floor():
+    psm = PowerStateMachine(quick_stop_timeout=2.0, quick_stop_deceleration=0.5, quick_stop_margin=0.5)
+    running = statusword_for(DriveState.QUICK_STOP_ACTIVE)            # bit 10 never set
+    # 2 rad/s at 0.5 rad/s^2: a 4 s ramp, + 0.5 s margin.
+    words = [psm.step(DriveState.QUICK_STOP_ACTIVE, Target.QUICK_STOP, k * PERIOD, running,
+                      crank_velocity=2.0 - 0.5 * k * PERIOD) for k in range(4501)]
+    assert set(words[:4500]) == {CW_QUICK_STOP}
+    assert words[4500] == CW_DISABLE_VOLTAGE
+    # A slow start (0.2 rad/s: a 0.4 s ramp) keeps the 2 s floor.
+    slow = PowerStateMachine(quick_stop_timeout=2.0, quick_stop_deceleration=0.5, quick_stop_margin=0.5)
+    words = [slow.step(DriveState.QUICK_STOP_ACTIVE, Target.QUICK_STOP, k * PERIOD, running, crank_velocity=0.2)
+             for k in range(2001)]
+    assert set(words[:2000]) == {CW_QUICK_STOP} and words[2000] == CW_DISABLE_VOLTAGE
