@@ -11,6 +11,7 @@ every comparison here is written so that NaN cannot slip through as "not above t
 """
 from __future__ import annotations
 
+import collections
 import math
 from dataclasses import dataclass
 
@@ -134,23 +135,51 @@ class ThresholdCheck:
         single-sample noise of estimated signals (acceleration, interaction torque).
     warn_fraction : float
         Fraction of the limit above which the check warns, in (0, 1].
+    persistence_fraction : float
+        1 (default): the value must stay above without a break for ``persistence`` s; any sample
+        at or below the limit restarts the time. Below 1: the time above is summed (each sample
+        held until the next) over the last ``persistence / persistence_fraction`` s, and the check
+        trips, while the value is above, once that sum reaches ``persistence``: a value above
+        all the time trips after ``persistence`` s as before, but samples within the limit
+        scattered among those above no longer keep it from ever tripping, while sparse samples
+        above (less than ``persistence_fraction`` of the time) never trip it.
     """
 
     def __init__(self, label: str, unit: str, limit: float, persistence: float = 0.0,
-                 warn_fraction: float = 0.9):
+                 warn_fraction: float = 0.9, persistence_fraction: float = 1.0):
+        if not 0.0 < persistence_fraction <= 1.0:
+            raise ValueError(f"persistence_fraction {persistence_fraction} is not in (0, 1]")
         self.label = label
         self.unit = unit
         self.limit = limit
         self.persistence = persistence
         self.warn_fraction = warn_fraction
+        self.persistence_fraction = persistence_fraction
         self._above_since: float | None = None
+        self._spans: collections.deque = collections.deque()   # [start, end] s above (fraction < 1)
+        self._last: tuple[float, bool] | None = None           # (time, above) of the latest sample
         self.result = OK_NOT_EVALUATED
 
     def idle(self, text: str) -> CheckResult:
         """The value cannot be judged now (e.g. drive disabled): OK with ``text``, persistence reset."""
-        self._above_since = None
+        self._above_since, self._last = None, None
+        self._spans.clear()
         self.result = CheckResult(LEVEL_OK, text, math.nan, self.limit)
         return self.result
+
+    def _time_above(self, above: bool, now: float) -> float:
+        """persistence_fraction < 1: record this sample, return the time above (s) in the span."""
+        spans, last = self._spans, self._last
+        if last is not None and last[1] and now >= last[0]:
+            if spans and spans[-1][1] == last[0]:
+                spans[-1][1] = now                 # still above: the span goes on
+            else:
+                spans.append([last[0], now])
+        self._last = (now, above)
+        start = now - self.persistence / self.persistence_fraction
+        while spans and spans[0][1] <= start:
+            spans.popleft()
+        return sum(end - max(begin, start) for begin, end in spans)
 
     def update(self, value: float, now: float) -> CheckResult:
         """Judge ``value`` (sign ignored) measured at ``now`` (s)."""
@@ -159,13 +188,25 @@ class ThresholdCheck:
             self.result = CheckResult(LEVEL_STOP, f"{self.label} is {value} (not finite)", value, self.limit)
             return self.result
         magnitude = abs(value)
+        spanned = self.persistence_fraction < 1.0
         if magnitude <= self.warn_fraction * self.limit:
             # The common case at 1 kHz: no number formatting (diagnostics show value and limit).
             self._above_since = None
+            if spanned and (self._spans or (self._last is not None and self._last[1])):
+                self._time_above(False, now)
+            else:
+                self._last = (now, False)
             self.result = CheckResult(LEVEL_OK, self.label + " within its limit", magnitude, self.limit)
             return self.result
         text = f"{self.label} {magnitude:.4g} {self.unit} (limit {self.limit:.4g} {self.unit})"
-        if magnitude > self.limit:
+        if spanned:
+            above = magnitude > self.limit
+            held = self._time_above(above, now)
+            level = LEVEL_STOP if above and held >= self.persistence - 1e-9 else LEVEL_WARN
+            if above and level == LEVEL_WARN:
+                text += (f", above for {held:.3f} s of {self.persistence:.3f} s in the last "
+                         f"{self.persistence / self.persistence_fraction:.3f} s")
+        elif magnitude > self.limit:
             if self._above_since is None:
                 self._above_since = now
             held = now - self._above_since

@@ -237,6 +237,9 @@ SESSION_FAULTED = 6
 SESSION_ACTIVE_STATES = frozenset({SESSION_WARMUP, SESSION_RUNNING, SESSION_PAUSING, SESSION_PAUSED,
                                    SESSION_RETURNING})
 ALWAYS_LATCH = frozenset({"hand_switch", "emergency_stop", "monitor_internal_error"})
+# 105 trips once the board was off its setpoint for tracking_error_persistence s within the last
+# tracking_error_persistence / TRACKING_PERSISTENCE_FRACTION s (ThresholdCheck.persistence_fraction).
+TRACKING_PERSISTENCE_FRACTION = 0.5
 WATCHED_INPUTS = ("board_state", "setpoint", "torque_command")
 
 
@@ -279,7 +282,11 @@ class SafetyMonitor:
             "board_acceleration": checks.ThresholdCheck("E acceleration", "m/s^2", limits.max_board_acceleration),
             "commanded_torque": checks.ThresholdCheck("crank torque command", "N*m", limits.max_commanded_torque),
             "measured_torque": checks.ThresholdCheck("measured crank torque", "N*m", limits.max_measured_torque),
-            "tracking_error": checks.ThresholdCheck("board tracking error", "rad", limits.max_tracking_error),
+            # 105: the time off the window is summed over twice the persistence time, so a
+            # setpoint that alternates (samples back in the window among those off it) still
+            # trips; sparse samples off it (noise, < half the time) do not.
+            "tracking_error": checks.ThresholdCheck("board tracking error", "rad", limits.max_tracking_error,
+                                                    persistence_fraction=TRACKING_PERSISTENCE_FRACTION),
             "interaction_torque": checks.ThresholdCheck("interaction torque", "N*m",
                                                         limits.max_interaction_torque),
             "crank_velocity_implausible": checks.ThresholdCheck("crank velocity", "rad/s",

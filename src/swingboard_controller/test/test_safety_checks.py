@@ -128,3 +128,38 @@ def test_watchdog_reports_not_received_then_times_out_at_its_timeout():
     assert watchdog.update(1.06).level == LEVEL_OK
     watchdog.feed(0.5)  # a clock going backwards does not make an old input look fresh
     assert watchdog.last_received == 1.06
+
+
+def test_threshold_persistence_over_a_span_counts_the_time_outside_not_the_last_run():
+    """persistence_fraction 0.5, persistence 0.1 s: STOP once 0.1 s of the last 0.2 s was above
+    (zero-order hold between samples), while the value is above. Exact sample sequences."""
+    check = ThresholdCheck("board tracking error", "rad", limit=1.0, persistence=0.1, persistence_fraction=0.5)
+    # Above without a break: the same hold time as without the span (0.1 s).
+    for k in range(100):
+        assert check.update(2.0, k * 0.001).level == LEVEL_WARN, k
+    assert check.update(2.0, 0.1).level == LEVEL_STOP
+    # Alternating above / within at 1 kHz: half the time above, so it trips once the 0.2 s span
+    # is full of it (before: never, each sample within restarted the hold time).
+    check = ThresholdCheck("board tracking error", "rad", limit=1.0, persistence=0.1, persistence_fraction=0.5)
+    levels = [check.update(2.0 if k % 2 == 0 else 0.5, k * 0.001).level for k in range(400)]
+    first = levels.index(LEVEL_STOP)
+    assert 0.19 <= first * 0.001 <= 0.21, first
+    # Within the limit: never STOP (the time above is judged while the value is above).
+    assert all(level != LEVEL_STOP for k, level in enumerate(levels) if k % 2 == 1)
+
+
+def test_threshold_persistence_over_a_span_ignores_sparse_samples_above():
+    check = ThresholdCheck("board tracking error", "rad", limit=1.0, persistence=0.1, persistence_fraction=0.5)
+    # One sample in five above (20 % of the time): never 0.1 s of the last 0.2 s.
+    assert all(check.update(2.0 if k % 5 == 0 else 0.5, k * 0.001).level != LEVEL_STOP for k in range(5000))
+    # A clean span of 0.2 s within the limit forgets what was above before it.
+    check = ThresholdCheck("board tracking error", "rad", limit=1.0, persistence=0.1, persistence_fraction=0.5)
+    for k in range(90):
+        check.update(2.0, k * 0.001)
+    for k in range(90, 300):
+        check.update(0.5, k * 0.001)
+    levels = [check.update(2.0, 0.3 + k * 0.001).level for k in range(101)]
+    assert set(levels[:100]) == {LEVEL_WARN} and levels[100] == LEVEL_STOP
+    # idle() forgets it too.
+    check.idle("drive disabled")
+    assert check.update(2.0, 1.0).level == LEVEL_WARN

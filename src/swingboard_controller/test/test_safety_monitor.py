@@ -428,3 +428,37 @@ def test_a_torque_command_from_the_future_is_rejected_without_blocking_the_reset
     ok, message = bed.monitor.reset("checked", bed.t)
     assert ok, message
     assert bed.monitor.evaluate(bed.t).level == LEVEL_OK
+
+
+def _tracking_stop(verdict):
+    return any(f.fault.code == 105 and f.level == LEVEL_STOP for f in verdict.faults)
+
+
+def _alternating_tracking(bed, cycles, every=2):
+    """Setpoint 0.3 rad off the board for every cycle but one in ``every`` (back on it): returns
+    whether 105 tripped."""
+    for k in range(cycles):
+        verdict = bed.cycle(setpoint={"board_angle": 0.0 if k % every == every - 1 else 0.3})
+        if _tracking_stop(verdict):
+            return True
+    return False
+
+
+@pytest.mark.parametrize("every", [2, 10])
+def test_tracking_error_trips_though_a_sample_in_the_window_comes_between_those_outside(model, every):
+    """The board off its setpoint for 1/2 (or 9/10) of the samples over the persistence time,
+    the other samples back in the window (a setpoint that alternates). Before: every in-window
+    sample restarted the persistence time, so 105 never tripped (here in 1 s, 20 persistence
+    times). Now the time outside the window is counted over a span of persistence /
+    tracking_error_fraction (default 0.5): it trips once half of that span was outside."""
+    bed = Bed(model).armed()
+    persistence = bed.monitor.limits.tracking_error_persistence
+    assert _alternating_tracking(bed, round(20 * persistence / DT), every)
+
+
+def test_tracking_error_does_not_trip_on_single_samples_outside_the_window(model):
+    """Noise: one sample in ten outside the window (a tenth of the span, well below half of it)."""
+    bed = Bed(model).armed()
+    for k in range(1000):
+        verdict = bed.cycle(setpoint={"board_angle": 0.3 if k % 10 == 0 else 0.0})
+        assert not _tracking_stop(verdict), (k, verdict.describe())
