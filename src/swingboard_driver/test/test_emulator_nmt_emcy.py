@@ -13,17 +13,6 @@ from swingboard_driver.cia402 import DriveState
 from swingboard_driver.pdo import EMCY_BASE, HEARTBEAT_BASE, NMT_PRE_OPERATIONAL, NMT_STOPPED
 
 
-
-def wait_for(predicate, timeout=2.0, step=0.002):
-    """Poll ``predicate`` until true or ``timeout`` s (a liveness bound, not a timing assertion)."""
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        time.sleep(step)
-    return bool(predicate())
-
-
 class Analyser:
     """Every frame on the bed's virtual channel from the moment it is opened."""
 
@@ -68,7 +57,7 @@ def test_an_nmt_stop_of_a_powered_drive_faults_it_without_an_emcy(analysed):
     analyser.take(0.05)
     analyser.frames.clear()
     bed.stack.link.node.nmt.send_command(0x02)                  # NMT stop, 0x6007 = 1
-    assert wait_for(lambda: bed.drive.state in (DriveState.FAULT_REACTION_ACTIVE, DriveState.FAULT)), bed.describe()
+    assert bed.wait_for(lambda: bed.drive.state in (DriveState.FAULT_REACTION_ACTIVE, DriveState.FAULT)), bed.describe()
     assert bed.drive.error_code == 0x8100 and bed.emulator.nmt_state == NMT_STOPPED
     bed.emulator.inject_emcy(0x2310)                           # a fault while Stopped: no EMCY either
     analyser.take(0.3)
@@ -83,7 +72,7 @@ def test_emcy_is_sent_in_pre_operational(analysed):
     bed.enable()
     node = bed.emulator.node_id
     bed.stack.link.node.nmt.send_command(0x80)                  # NMT pre-operational, 0x6007 = 1
-    assert wait_for(lambda: bed.emulator.nmt_state == NMT_PRE_OPERATIONAL)
+    assert bed.wait_for(lambda: bed.emulator.nmt_state == NMT_PRE_OPERATIONAL)
     analyser.take(0.3)
     codes = [int.from_bytes(data[:2], "little") for data in analyser.emcys(node)]
     assert 0x8100 in codes, codes                               # the 0x6007 fault, with its EMCY
