@@ -42,7 +42,7 @@ from swingboard_driver.cia402 import (MODE_CYCLIC_SYNCHRONOUS_POSITION, MODE_CYC
 from swingboard_driver.cyclic import CyclicRunner  # noqa: E402
 from swingboard_driver.master import CycleInput, DriveMaster, Supervision  # noqa: E402
 from swingboard_driver.units import DriveScaling  # noqa: E402
-from thread_cpu import cpu_by_thread, lines as cpu_lines, thread_ticks  # noqa: E402
+from thread_cpu import cpu_by_thread, lines as cpu_lines, thread_stats  # noqa: E402
 
 PERIOD = 0.001
 EDS = str(ROOT / "config" / "eds" / "swingboard_drive.eds")
@@ -114,12 +114,12 @@ def driver_loop(seconds: float, priority: int, cpu: int, mode: int, host_every: 
     time.sleep(0.2)                                     # the first host commands joined
     link = stack.link
     frames0, bits0, t0 = link.frames_sent + link.frames_received, link.bits, time.monotonic()
-    ticks0, process0 = thread_ticks(), os.times()
+    threads0, process0 = thread_stats(), os.times()
     runner.stats = type(runner.stats)(PERIOD)          # measure from here on
     state["longest"] = 0
     time.sleep(seconds)
     elapsed = time.monotonic() - t0
-    ticks1, process1 = thread_ticks(), os.times()
+    threads1, process1 = thread_stats(), os.times()
     summary = runner.stats.summary()
     summary["frames_per_s"] = (link.frames_sent + link.frames_received - frames0) / elapsed
     summary["bus_load"] = (link.bits - bits0) / elapsed / 1e6
@@ -127,7 +127,7 @@ def driver_loop(seconds: float, priority: int, cpu: int, mode: int, host_every: 
     summary["longest_tpdo_gap"] = state["longest"]
     summary["drive_state"] = drive.state.name
     summary["realtime_error"] = runner.realtime_error
-    summary["cpu"] = cpu_by_thread(ticks0, ticks1, elapsed)
+    summary["cpu"] = cpu_by_thread(threads0, threads1, elapsed)
     summary["cpu_process"] = ((process1.user - process0.user) + (process1.system - process0.system)) / elapsed * 100
     runner.stop()
     stack.close()

@@ -46,6 +46,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from session_runner import cpu_seconds
+from thread_cpu import thread_stats
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 ENV_MARKER = "SWINGBOARD_BENCH_SYSTEM_ENV"
@@ -105,28 +106,6 @@ def sleep_loop(out: str, priority: int) -> int:
 
 
 # --- CPU -------------------------------------------------------------------------------------------
-POLICIES = {0: "", 1: "SCHED_FIFO", 2: "SCHED_RR"}
-
-
-def thread_cpu(pid: int) -> dict[int, tuple[str, float, str]]:
-    """Per thread of a process: tid -> (OS thread name, user + sys CPU s, scheduling policy and priority).
-
-    The nodes name their Python threads in the OS (``swingboard_common.entry.name_os_threads``);
-    a thread started in C++ (DDS) carries the name of the thread that started it.
-    """
-    threads = {}
-    for task in pathlib.Path(f"/proc/{pid}/task").glob("*"):
-        try:
-            text = (task / "stat").read_text()
-        except OSError:
-            continue
-        name, fields = text[text.index("(") + 1:text.rindex(")")], text.rsplit(")", 1)[1].split()
-        policy = POLICIES.get(int(fields[38]), f"policy {fields[38]}")
-        threads[int(task.name)] = (name, (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK"),
-                                   f"{policy} {fields[37]}" if policy else "")
-    return threads
-
-
 # --- the data: the recorder's bag ----------------------------------------------------------------
 CONTROL_FIELDS = {
     "/swingboard/board_state": ("BoardState", ["board_angle", "commanded_torque", "measured_torque", "drive_state"]),
@@ -482,7 +461,7 @@ def measure(session, args) -> dict | None:
     pids = {node.name: node.pid for node in session.processes.nodes}
     pids["bench (bring-up client)"] = os.getpid()
     cpu0 = {name: cpu_seconds(pid) for name, pid in pids.items()}
-    threads0 = {name: thread_cpu(pid) for name, pid in pids.items()}
+    threads0 = {name: thread_stats(pid) for name, pid in pids.items()}
     start_ns, wall0, load0 = time.time_ns(), time.monotonic(), os.getloadavg()
     elapsed = 0.0
     while elapsed < args.duration:
@@ -496,7 +475,7 @@ def measure(session, args) -> dict | None:
               flush=True)
     end_ns, wall1 = time.time_ns(), time.monotonic()
     cpu1 = {name: cpu_seconds(pid) for name, pid in pids.items()}
-    threads1 = {name: thread_cpu(pid) for name, pid in pids.items()}
+    threads1 = {name: thread_stats(pid) for name, pid in pids.items()}
     load1 = os.getloadavg()
     spin_checked(0.5)                      # messages stamped inside the window still in flight
     window = wall1 - wall0

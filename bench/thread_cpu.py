@@ -25,8 +25,12 @@ WHOSE = {"host": "host CPU", "drive": "the drive's firmware on a real bed, not t
          "host + drive": "host and emulated drive in one thread", "other": "host CPU"}
 
 
-def thread_ticks(pid: int | str = "self") -> dict:
-    """{tid: (comm, user+sys clock ticks)} of every thread of ``pid``."""
+POLICIES = {0: "", 1: "SCHED_FIFO", 2: "SCHED_RR"}
+
+
+def thread_stats(pid: int | str = "self") -> dict:
+    """{tid: (OS thread name, user + sys CPU s, scheduling policy and priority or "")} of every
+    thread of ``pid``. A thread started in C++ (DDS) carries the name of the thread that started it."""
     result = {}
     task = f"/proc/{pid}/task"
     for tid in os.listdir(task):
@@ -36,7 +40,9 @@ def thread_ticks(pid: int | str = "self") -> dict:
         except OSError:
             continue                                     # the thread ended meanwhile
         fields = tail.split()
-        result[int(tid)] = (head.split("(", 1)[1], int(fields[11]) + int(fields[12]))
+        policy = POLICIES.get(int(fields[38]), f"policy {fields[38]}")
+        result[int(tid)] = (head.split("(", 1)[1], (int(fields[11]) + int(fields[12])) / CLOCK_TICK,
+                            f"{policy} {fields[37]}" if policy else "")
     return result
 
 
@@ -50,9 +56,9 @@ def label(comm: str) -> tuple[str, str]:
 def cpu_by_thread(before: dict, after: dict, elapsed: float) -> dict:
     """{label: (% of one core, whose)} over ``elapsed`` s, threads of the same label summed."""
     shares: dict = {}
-    for tid, (comm, ticks) in after.items():
+    for tid, (comm, seconds, _) in after.items():
         what, whose = label(comm)
-        share = (ticks - before.get(tid, (comm, 0))[1]) / CLOCK_TICK / elapsed * 100.0
+        share = (seconds - before.get(tid, (comm, 0.0, ""))[1]) / elapsed * 100.0
         previous = shares.get(what, (0.0, whose))[0]
         shares[what] = (previous + share, whose)
     return shares
@@ -82,9 +88,9 @@ DRIVER_THREADS_BY_WHAT = {what: (what, whose) for what, whose in DRIVER_THREADS.
 def main():
     pid = sys.argv[1]
     seconds = float(sys.argv[2]) if len(sys.argv) > 2 else 10.0
-    before, t0 = thread_ticks(pid), time.monotonic()
+    before, t0 = thread_stats(pid), time.monotonic()
     time.sleep(seconds)
-    after = thread_ticks(pid)
+    after = thread_stats(pid)
     print(f"thread_cpu: pid {pid} over {time.monotonic() - t0:.1f} s, load average "
           f"{' '.join(f'{x:.2f}' for x in os.getloadavg())}")
     print("\n".join(lines(cpu_by_thread(before, after, time.monotonic() - t0))))
