@@ -12,6 +12,7 @@ import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.duration import Duration
 from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
@@ -154,6 +155,8 @@ EVENT_PERIOD = 0.05
 # s between two takes of the inputs while a request blocks the executor thread (a lockstep step
 # waits for them: this bounds what the wait adds to a step).
 INPUT_POLL = 0.0005
+# s the ending driver waits, per publisher, for its readers to acknowledge what it published
+FLUSH_TIMEOUT = 1.0
 # What a lockstep step waits for: the answers of the participants to the last BoardState.
 LOCKSTEP_INPUTS = (names.TORQUE_COMMAND, names.SETPOINT, names.SAFETY_STATUS)
 # /clock: reliable (best-effort readers such as rclpy's TimeSource match it), the newest only.
@@ -366,7 +369,20 @@ class DriverNode(LifecycleNode):
             self._stop_taking_inputs()
         self._stop_motion()
         self._release()
+        self._flush_record()
         super().destroy_node()
+
+    def _flush_record(self) -> None:
+        """Before the publishers go: wait (at most ``FLUSH_TIMEOUT`` s each) until every reader has
+        acknowledged what they published, so the last board states reach the recorder (without
+        it, one lockstep run lost its very last board state: the process ended right after it)."""
+        if not self.context.ok():
+            return
+        for publisher in (self._board_publisher, self._joint_publisher, self._events_publisher):
+            try:
+                publisher.wait_for_all_acked(Duration(seconds=FLUSH_TIMEOUT))
+            except Exception:        # the context went meanwhile
+                return
 
     def _stop_motion(self):
         """Quick stop (if powered), then disabled; bounded by the quick-stop time on the bed's
