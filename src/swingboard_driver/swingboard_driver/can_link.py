@@ -28,7 +28,7 @@ from .drive_model import FOLLOWING_ERROR_OFF
 from .pdo import NMT_OPERATIONAL
 from .pdo_layout import layouts
 from .realtime import THREAD_MASTER_RX, make_current_thread_realtime
-from .sync_bus import drain, pause_notifier, resume_notifier
+from .sync_bus import drain, pause_notifier, resume_notifier, short_cycle
 from .units import DriveScaling
 
 logger = logging.getLogger(__name__)
@@ -200,6 +200,7 @@ class CanOpenLink:
         self.bus_state = "active"
         self._bus_state_checked = -math.inf
         self.network = canopen.Network(bus)
+        short_cycle(self.network)      # lockstep pauses its receive thread promptly
         self.network.listeners.append(_BusErrorListener(self))
         self.node = canopen.RemoteNode(settings.drive_node_id, self.eds_path)
         self.network.add_node(self.node)

@@ -47,7 +47,7 @@ from . import pdo
 from .cia402 import DriveState
 from .drive_model import POWERED, DriveModel, DriveModelConfig
 from .emulated_od import check_write, emulated_units, read_layouts
-from .sync_bus import drain, pause_notifier, resume_notifier
+from .sync_bus import drain, pause_notifier, resume_notifier, short_cycle
 from .faults import EMCY_HEARTBEAT, EMCY_PDO_LENGTH, EMCY_RPDO_TIMEOUT, EMCY_SYNC_LOST
 from .realtime import THREAD_DRIVE_RX, THREAD_DRIVE_SUPERVISION, make_current_thread_realtime
 from .units import DriveScaling
@@ -92,6 +92,7 @@ class EmulatedDrive:
         self.sync_loss_cycles = sync_loss_cycles
         self.tick = tick
         self.network = canopen.Network(bus)
+        short_cycle(self.network)      # lockstep pauses its receive thread promptly
         self.node = canopen.LocalNode(node_id, eds_path)
         self.description = description
         self._emulated = emulated_units(description, scaling)
