@@ -98,6 +98,7 @@ def _logs(tmp_path) -> str:
 
 _SPINNING = """
 import sys
+import numpy  # noqa: F401  (as every node: its OpenBLAS threads exist before SIGHUP is blocked)
 from rclpy.node import Node
 from swingboard_common.entry import run_node
 def make():

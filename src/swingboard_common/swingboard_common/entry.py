@@ -256,16 +256,22 @@ def _forward_sighup() -> None:
 
     SIGHUP is blocked in this thread (and so in every thread started later: rclpy's, DDS's) and
     taken by one waiting thread, so it is acted on at once whatever the executor is doing.
+    Threads started before (numpy's OpenBLAS workers, at import) can still receive it: there a
+    Python handler, run by the main thread, hands it on to the waiting thread (before, the
+    default action ended such a process at once, without its shutdown: exit 129).
     """
     if threading.current_thread() is not threading.main_thread() or not hasattr(signal, "sigwait"):
         return
     signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGHUP})
 
     def wait_for_hangup():
-        signal.sigwait({signal.SIGHUP})
-        os.kill(os.getpid(), signal.SIGTERM)
+        while True:
+            signal.sigwait({signal.SIGHUP})
+            os.kill(os.getpid(), signal.SIGTERM)
 
-    threading.Thread(target=wait_for_hangup, name="sighup", daemon=True).start()
+    thread = threading.Thread(target=wait_for_hangup, name="sighup", daemon=True)
+    thread.start()
+    signal.signal(signal.SIGHUP, lambda signum, _frame: signal.pthread_kill(thread.ident, signum))
 
 
 def _shutting_down(grace_sec: float = 0.5) -> bool:
