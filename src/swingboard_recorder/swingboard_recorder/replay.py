@@ -12,7 +12,10 @@ their freshness checks accept the recorded stamps. A bag without ``/clock`` gets
 recorded receive times with ``--clock`` (as ``ros2 bag play --clock``). ``--lockstep
 TRIGGER:ANSWER`` replays in lockstep with a node under test: before each message on TRIGGER
 (e.g. the board state) the replay waits, at most ``--stall-limit`` s, until the node answered the
-previous one with a message on ANSWER stamped at least as late (e.g. its torque command).
+previous one with a message on ANSWER stamped at least as late (e.g. its torque command). In
+lockstep the messages go out in the order of their simulated instants (header stamps, /clock's
+time), not of their arrival at the recorder: an answer to one step can reach the recorder after
+the next step's trigger.
 
 Usage::
 
@@ -24,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import fnmatch
+import heapq
 import sys
 import time
 from typing import Iterable, Iterator
@@ -58,6 +62,38 @@ def schedule(messages: Iterable[RawMessage], rate: float, start_offset: float) -
         if origin_ns is None:
             origin_ns = message.log_time
         yield max(0.0, (message.log_time - origin_ns) * 1e-9 / rate), message
+
+
+# How far the simulated-time order reaches: the recorder logs a message when it takes it, and the
+# inversions seen were two messages deep (a few ms); 1000 messages are about a second of a bag.
+SIM_ORDER_LOOKAHEAD = 1000
+
+
+def in_simulated_order(plan: Iterable[tuple[float, RawMessage]], types: dict,
+                       lookahead: int = SIM_ORDER_LOOKAHEAD) -> Iterator[tuple[float, RawMessage]]:
+    """The ``(delay, message)`` entries of ``plan`` (in recorded order, see :func:`schedule`) in the
+    order of their messages' simulated instants.
+
+    The instant of a message is its header stamp, of a /clock message its time; a message with
+    neither keeps the instant of the message before it. Equal instants keep their recorded order
+    (the board state of step k before the answers to it). ``types``: topic -> message class.
+    A message is moved at most ``lookahead`` messages later or earlier.
+    """
+    from rclpy.serialization import deserialize_message
+
+    pending: list = []
+    instant = -1
+    for index, (delay, message) in enumerate(plan):
+        decoded = deserialize_message(message.data, types[message.topic])
+        if hasattr(decoded, "header"):
+            instant = _stamp_ns(decoded)
+        elif message.topic == CLOCK:
+            instant = decoded.clock.sec * 1_000_000_000 + decoded.clock.nanosec
+        heapq.heappush(pending, (instant, index, delay, message))
+        if len(pending) > lookahead:
+            yield heapq.heappop(pending)[2:]
+    while pending:
+        yield heapq.heappop(pending)[2:]
 
 
 def _qos(profiles: list[dict]):
@@ -147,9 +183,13 @@ def replay(node, bag: Bag, rate: float, start_offset: float, topics, exclude, lo
         spin = lambda seconds: executor.spin_once(timeout_sec=seconds)  # noqa: E731
     time.sleep(wait)   # discovery: let subscribers match before the first message
     published, worst_late = 0, 0.0
+    types = {topic: message_class(recorded[topic]["type"]) for topic in publishers}
     while True:
         start = time.monotonic()
-        for delay, message in schedule(bag.messages(publishers), rate, start_offset):
+        plan = schedule(bag.messages(publishers), rate, start_offset)
+        if step is not None:
+            plan = in_simulated_order(plan, types)
+        for delay, message in plan:
             if step is not None:
                 waited = time.monotonic()
                 step.before(message, spin)

@@ -5,11 +5,12 @@ import time
 
 import pytest
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from rclpy.serialization import deserialize_message
+from rclpy.serialization import deserialize_message, serialize_message
+from rosgraph_msgs.msg import Clock
 
-from swingboard_msgs.msg import BoardState
-from swingboard_recorder.replay import schedule, selected
-from swingboard_recorder.bag_reader import Bag
+from swingboard_msgs.msg import BoardState, TherapySetpoint
+from swingboard_recorder.replay import in_simulated_order, schedule, selected
+from swingboard_recorder.bag_reader import Bag, RawMessage
 
 
 def test_schedule_scales_and_offsets(session_bag):
@@ -19,6 +20,36 @@ def test_schedule_scales_and_offsets(session_bag):
     assert plan[0][0] == 0.0
     assert plan[-1][0] == pytest.approx((5.995 - 1.0) / 2.0, abs=1e-6)
     assert all(b[0] >= a[0] for a, b in zip(plan, plan[1:]))
+
+
+def recorded(topic, message, log_time):
+    return RawMessage(topic, type(message).__name__, log_time, log_time, serialize_message(message), None, None)
+
+
+def stamped(kind, seconds):
+    message = kind()
+    message.header.stamp.sec, message.header.stamp.nanosec = divmod(round(seconds * 1e9), 1_000_000_000)
+    return message
+
+
+def test_lockstep_replay_order_is_the_simulated_order():
+    """As recorded by a session on this host: the setpoint answering t = 2.432 s reached the
+    recorder after the board state of t = 2.436 s (a node replayed in that order waits for it)."""
+    tick = Clock()
+    tick.clock.nanosec = 436_000_000
+    tick.clock.sec = 2
+    arrivals = [("/swingboard/board_state", stamped(BoardState, 2.432)),
+                ("/swingboard/setpoint", stamped(TherapySetpoint, 2.428)),
+                ("/clock", tick),
+                ("/swingboard/board_state", stamped(BoardState, 2.436)),
+                ("/swingboard/setpoint", stamped(TherapySetpoint, 2.432)),
+                ("/swingboard/setpoint", stamped(TherapySetpoint, 2.436))]
+    plan = [(index * 0.001, recorded(topic, message, index)) for index, (topic, message) in enumerate(arrivals)]
+    types = {"/swingboard/board_state": BoardState, "/swingboard/setpoint": TherapySetpoint, "/clock": Clock}
+    for lookahead in (2, 1000):                    # the inversion is two messages deep
+        ordered = list(in_simulated_order(plan, types, lookahead))
+        assert [entry[1].log_time for entry in ordered] == [1, 0, 4, 2, 3, 5]
+        assert [entry[0] for entry in ordered] == [0.001, 0.0, 0.004, 0.002, 0.003, 0.005]   # delays kept
 
 
 def test_topic_selection():
