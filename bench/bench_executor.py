@@ -20,6 +20,8 @@ import subprocess
 import sys
 import time
 
+from session_runner import reexec_under_env_sh
+
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 ENV_MARKER = "SWINGBOARD_BENCH_EXECUTOR_ENV"
 DOMAIN_IDS = range(230, 233)
@@ -85,10 +87,7 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     if args.child:
         return child(args.child)
-    if not os.environ.get(ENV_MARKER):
-        command = f'source "{ROOT}/scripts/env.sh" && exec "{sys.executable}" "$@"'
-        os.execvpe("bash", ["bash", "-c", command, "bench_executor", str(pathlib.Path(__file__).resolve()), *argv],
-                   dict(os.environ, **{ENV_MARKER: "1"}))
+    reexec_under_env_sh(__file__, ENV_MARKER, argv)
     from swingboard_common.domains import reserve_domain_id
 
     with reserve_domain_id(DOMAIN_IDS) as domain_id:

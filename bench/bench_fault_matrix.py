@@ -46,6 +46,8 @@ import time
 from dataclasses import dataclass, field
 from typing import Callable
 
+from session_runner import reexec_under_env_sh
+
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 ENV_MARKER = "SWINGBOARD_BENCH_FAULT_MATRIX_ENV"
 DOMAIN_IDS = range(60, 100)
@@ -56,14 +58,6 @@ FAST_SESSION = ["--set", "trajectory_generator:board_speed_deg_s:=6.0",
                 "--set", "trajectory_generator:hold_extension:=0.3",
                 "--set", "trajectory_generator:warmup_start_fraction:=0.8"]
 BED_ARGS = ["--cycles", "20", "--backend", "sim_can", "--set", "driver:fault_injection:=true", "--no-report"]
-
-
-def _reexec_under_env_sh(argv: list[str]) -> None:
-    """Run this script again under ``source scripts/env.sh`` so it and every child use the project's env."""
-    command = f'source "{ROOT}/scripts/env.sh" && exec "{sys.executable}" "$@"'
-    env = dict(os.environ, **{ENV_MARKER: "1"})
-    os.execvpe("bash", ["bash", "-c", command, "bench_fault_matrix", str(pathlib.Path(__file__).resolve()),
-                        *argv], env)
 
 
 # --- reading the record (mcap library) ------------------------------------------------------------
@@ -711,8 +705,7 @@ def main(argv=None) -> int:
         if loads:
             print(f"\nload average (1/5/15 min) after each row: lowest {loads[0]}, highest {loads[-1]}")
         return 0
-    if os.environ.get(ENV_MARKER) != "1":
-        _reexec_under_env_sh(argv)
+    reexec_under_env_sh(__file__, ENV_MARKER, argv)
     from swingboard_common.domains import reserve_domain_id
 
     wanted = set(args.only.split(",")) if args.only else None

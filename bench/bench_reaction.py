@@ -30,6 +30,8 @@ import time
 
 import numpy as np
 
+from session_runner import reexec_under_env_sh
+
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 ENV_MARKER = "SWINGBOARD_BENCH_REACTION_ENV"
 DOMAIN_IDS = range(230, 233)
@@ -196,10 +198,7 @@ def main(argv=None) -> int:
     parser.add_argument("--trials", type=int, default=100)
     parser.add_argument("--period", type=float, default=0.1, help="s between two STOPs")
     args = parser.parse_args(argv)
-    if not os.environ.get(ENV_MARKER):
-        command = f'source "{ROOT}/scripts/env.sh" && exec "{sys.executable}" "$@"'
-        os.execvpe("bash", ["bash", "-c", command, "bench_reaction", str(pathlib.Path(__file__).resolve()), *argv],
-                   dict(os.environ, **{ENV_MARKER: "1"}))
+    reexec_under_env_sh(__file__, ENV_MARKER, argv)
     from swingboard_common.domains import reserve_domain_id
 
     with reserve_domain_id(DOMAIN_IDS) as domain_id:

@@ -45,7 +45,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from session_runner import cpu_seconds
+from session_runner import cpu_seconds, reexec_under_env_sh
 from thread_cpu import thread_stats
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
@@ -75,14 +75,6 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--sleep-loop", metavar="OUT", help=argparse.SUPPRESS)   # the baseline process
     parser.add_argument("--priority", type=int, default=0, help=argparse.SUPPRESS)
     return parser
-
-
-# --- environment ---------------------------------------------------------------------------------
-def _reexec_under_env_sh(argv: list[str]) -> None:
-    """Run this script again under ``source scripts/env.sh`` so it and every child use the project's env."""
-    command = f'source "{ROOT}/scripts/env.sh" && exec "{sys.executable}" "$@"'
-    env = dict(os.environ, **{ENV_MARKER: "1"})
-    os.execvpe("bash", ["bash", "-c", command, "bench_system", str(pathlib.Path(__file__).resolve()), *argv], env)
 
 
 # --- the baseline process ------------------------------------------------------------------------
@@ -652,8 +644,7 @@ def main(argv=None) -> int:
     args = _parser().parse_args(argv)
     if args.sleep_loop:
         return sleep_loop(args.sleep_loop, args.priority)
-    if os.environ.get(ENV_MARKER) != "1":
-        _reexec_under_env_sh(argv)
+    reexec_under_env_sh(__file__, ENV_MARKER, argv)
     from swingboard_common.domains import reserve_domain_id
 
     with reserve_domain_id(DOMAIN_IDS) as domain_id:
