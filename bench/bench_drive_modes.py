@@ -28,13 +28,11 @@ import argparse
 import math
 import os
 import pathlib
-import shutil
 import signal
 import sys
-import tempfile
 import time
 
-from session_runner import reexec_under_env_sh, run_session
+from session_runner import bench_domain, reexec_under_env_sh, run_session
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 ENV_MARKER = "SWINGBOARD_BENCH_DRIVE_MODES_ENV"
@@ -163,17 +161,12 @@ def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     reexec_under_env_sh(__file__, ENV_MARKER, argv)
     args = _parser().parse_args(argv)
-    from swingboard_common.domains import reserve_domain_id
-
-    with reserve_domain_id(DOMAIN_IDS) as domain_id:
-        os.environ["ROS_DOMAIN_ID"] = str(domain_id)
-        runs_dir = pathlib.Path(tempfile.mkdtemp(prefix="bench_drive_modes-"))
+    with bench_domain(DOMAIN_IDS, "bench_drive_modes") as (domain_id, runs_dir):
         print(f"bench_drive_modes: ROS_DOMAIN_ID={domain_id}, {os.cpu_count()} CPUs, load average {load()}, "
               f"{args.cycles} cycle(s) of the default head session, extra {args.set or 'none'}")
         for mode in args.modes:
             for kind in args.runs:
                 run_once(args, mode, kind, runs_dir)
-        shutil.rmtree(runs_dir, ignore_errors=True)
     return 0
 
 

@@ -21,14 +21,12 @@ from __future__ import annotations
 import argparse
 import os
 import pathlib
-import shutil
 import signal
 import subprocess
 import sys
-import tempfile
 import time
 
-from session_runner import cpu_seconds, load, reexec_under_env_sh, run_session
+from session_runner import bench_domain, cpu_seconds, load, reexec_under_env_sh, run_session
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 ENV_MARKER = "SWINGBOARD_BENCH_LOCKSTEP_ENV"
@@ -91,17 +89,12 @@ def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     reexec_under_env_sh(__file__, ENV_MARKER, argv)
     args = _parser().parse_args(argv)
-    from swingboard_common.domains import reserve_domain_id
-
-    with reserve_domain_id(DOMAIN_IDS) as domain_id:
-        os.environ["ROS_DOMAIN_ID"] = str(domain_id)
-        runs_dir = pathlib.Path(tempfile.mkdtemp(prefix="bench_lockstep-"))
+    with bench_domain(DOMAIN_IDS, "bench_lockstep") as (domain_id, runs_dir):
         print(f"bench_lockstep: ROS_DOMAIN_ID={domain_id}, {os.cpu_count()} CPUs, load average {load()}, "
               f"realtime factor asked {args.realtime_factor:g} (0 = as fast as possible), "
               f"{args.cycles} cycle(s) of {', '.join(SESSION + args.set)}")
         results = [run_once(args, backend, load_name == "busy", runs_dir)
                    for backend in args.backends for load_name in args.loads]
-        shutil.rmtree(runs_dir, ignore_errors=True)
     return 0 if all(results) else 1
 
 

@@ -6,10 +6,13 @@ the hooks of :func:`run_session`). Not a benchmark itself.
 """
 from __future__ import annotations
 
+import contextlib
 import os
 import pathlib
+import shutil
 import signal
 import sys
+import tempfile
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 
@@ -23,6 +26,20 @@ def reexec_under_env_sh(script: str, marker: str, argv: list[str]) -> None:
     env = dict(os.environ, **{marker: "1"})
     os.execvpe("bash", ["bash", "-c", command, pathlib.Path(script).stem, str(pathlib.Path(script).resolve()), *argv],
                env)
+
+
+@contextlib.contextmanager
+def bench_domain(domain_ids, name: str):
+    """A ROS domain of the bench's own, reserved from ``domain_ids`` and set for this process and
+    the beds it starts, and a folder for their runs (removed after a run that ended normally):
+    yields ``(domain_id, runs_dir)``."""
+    from swingboard_common.domains import reserve_domain_id
+
+    with reserve_domain_id(domain_ids) as domain_id:
+        os.environ["ROS_DOMAIN_ID"] = str(domain_id)
+        runs_dir = pathlib.Path(tempfile.mkdtemp(prefix=f"{name}-"))
+        yield domain_id, runs_dir
+        shutil.rmtree(runs_dir, ignore_errors=True)
 
 
 def load() -> str:
